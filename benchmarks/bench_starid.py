@@ -1,7 +1,7 @@
 """Star identification benchmark: opnav.starid beside tetra3rs and cedar-solve on the same centroid lists.
 
-    python benchmarks/bench_starid.py [--frames 1000] [--random 1000] [--camera navcam|startracker|both]
-                                      [--no-cedar] [--no-tetra3rs]
+    python benchmarks/bench_starid.py [--frames 1000] [--random 1000] [--rendered 1000]
+                                      [--camera navcam|startracker|both] [--skip-lists] [--no-cedar] [--no-tetra3rs]
 
 For each camera (the paper's 800×800 px 5° NAVCAM; a 1024×768 px 11° star camera) it draws
 ``--frames`` random pointings (uniform on the sphere, random roll), projects Hipparcos 2 stars
@@ -12,6 +12,16 @@ brightness anywhere from brighter than every star to the limit). ``--random`` li
 points with the same counts must give no solution. Outcomes: solved (attitude within 5σ per axis and
 pointing within 1′), wrong (returned but outside that), no solution. Peers are judged on the
 boresight direction only (their roll conventions differ); a peer answer more than 1′ off is wrong.
+
+Solve times are medians over the solved frames, taken twice: interleaved (opnav and tetra3rs take each frame
+in turn, so that a drift of the machine's speed touches both alike, and each starts with caches the other has
+used, as star ID between the other steps of a pipeline does) and in blocks of 50 frames (each solver through
+a block, then the next: warm caches, drift still shared; cedar-solve runs all frames this way in its own
+process). opnav's headline time is ``opnav.starid.identify_centroids`` on the frame's arrays (x, y, σ, flux
+in; attitude and matched stars out), as the peers are timed (tetra3rs ``solve_from_centroids`` on an array;
+cedar-solve in its own process on arrays); ``identify_stars`` (detections DataFrame in, stars DataFrame out)
+is printed beside it. The compiled kernels are loaded (or compiled) before any timing. Ratios compare
+medians taken in the same run.
 
 cedar-solve runs in benchmarks/.venv-cedar (created by benchmarks/setup_cedar.sh); its databases are
 built here from a Hipparcos 2 extract written in its hip_main format, to the same magnitude limit and
@@ -40,9 +50,7 @@ from opnav.camera import PinholeCamera  # noqa: E402
 from opnav.catalog import load_catalog  # noqa: E402
 from opnav.errors import NoSolutionError  # noqa: E402
 from opnav.frames import radec_deg_to_unit  # noqa: E402
-from opnav.starid import (StarIdOptions, database_for_camera, identify_stars, narrow_fov_deg,  # noqa: E402
-                          prepare_detections)
-from opnav.starid.lost_in_space import solve_lost_in_space  # noqa: E402
+from opnav.starid import database_for_camera, identify_centroids, identify_stars, narrow_fov_deg  # noqa: E402
 from opnav.starid.database import database_path, DatabaseOptions  # noqa: E402
 
 BENCH = ROOT / "resources" / "bench"
@@ -148,39 +156,100 @@ def boresight_error_arcsec(ra_deg, dec_deg, truth) -> float:
     return float(np.degrees(np.arccos(np.clip(b @ truth[0], -1, 1))) * 3600.0)
 
 
-def run_opnav(cam, catalog, database, frames):
-    rows = []
+def solve_opnav(cam, options: dict, det: pd.DataFrame, truth, n_stars: int, api: str = "centroids"):
+    """One frame: ``api="centroids"`` times opnav.starid.identify_centroids on the frame's arrays (what the peers
+    get: a centroid list in, attitude and matched stars out), ``"table"`` times identify_stars (detections DataFrame
+    in, stars DataFrame and Attitude out). Returns (outcome, ms, stars in frame, error/σ per axis, (pointing error,
+    reported σ) in arcsec)."""
+    arrays = (det["x_px"].to_numpy(float), det["y_px"].to_numpy(float),
+              (0.5 * (det["sigma_x_px"] + det["sigma_y_px"])).to_numpy(float), det["flux"].to_numpy(float))
+    start = time.perf_counter()
+    try:
+        if api == "centroids":
+            att = identify_centroids(arrays[0], arrays[1], cam.camera, sigma_px=arrays[2], brightness=arrays[3],
+                                     **options).attitude
+        else:
+            _, att = identify_stars(det, cam.camera, **options)
+    except NoSolutionError:
+        return ("none", (time.perf_counter() - start) * 1e3, n_stars, None, None)
+    ms = (time.perf_counter() - start) * 1e3
+    if truth is None:
+        return ("wrong", ms, n_stars, None, None)
+    err = Rotation.from_matrix(att.matrix @ truth.T).as_rotvec()
+    z = err / np.sqrt(np.diag(att.covariance))
+    pointing = np.hypot(err[1], err[2]) * RAD_TO_ARCSEC
+    outcome = "wrong" if (np.abs(z).max() > 5 or pointing > 60.0) else "solved"
+    return (outcome, ms, n_stars, z, (pointing, att.sigma_arcsec))
+
+
+def opnav_options(cam, catalog, database) -> dict:
+    return dict(star_catalog=catalog, database=database, epoch_utc=EPOCH_UTC, mag_limit=cam.mag_limit,
+                mode="lost_in_space")
+
+
+def run_opnav(cam, catalog, database, frames, api: str = "centroids"):
+    """:func:`solve_opnav` on every frame."""
+    options = opnav_options(cam, catalog, database)
+    return [solve_opnav(cam, options, det, truth, n_stars, api) for det, truth, n_stars in frames]
+
+
+def run_interleaved(cam, catalog, database, tetra_db, frames):
+    """Each frame in turn by opnav (arrays), opnav (tables) and tetra3rs (when ``tetra_db``), so that a change in
+    the machine's speed during the run touches all three alike. Returns the three lists of rows."""
+    options = opnav_options(cam, catalog, database)
+    ours, tables, tetra = [], [], []
     for det, truth, n_stars in frames:
-        start = time.perf_counter()
-        try:
-            _, att = identify_stars(det, cam.camera, star_catalog=catalog, database=database, epoch_utc=EPOCH_UTC,
-                                    mag_limit=cam.mag_limit, mode="lost_in_space")
-            ms = (time.perf_counter() - start) * 1e3
-            err = Rotation.from_matrix(att.matrix @ truth.T).as_rotvec() if truth is not None else None
-            if err is None:
-                rows.append(("wrong", ms, n_stars, None, None))
-                continue
-            z = err / np.sqrt(np.diag(att.covariance))
-            pointing = np.hypot(err[1], err[2]) * RAD_TO_ARCSEC
-            outcome = "wrong" if (np.abs(z).max() > 5 or pointing > 60.0) else "solved"
-            rows.append((outcome, ms, n_stars, z, (pointing, att.sigma_arcsec)))
-        except NoSolutionError:
-            rows.append(("none", (time.perf_counter() - start) * 1e3, n_stars, None, None))
-    return rows
+        ours.append(solve_opnav(cam, options, det, truth, n_stars))
+        tables.append(solve_opnav(cam, options, det, truth, n_stars, api="table"))
+        if tetra_db is not None:
+            tetra.append(solve_tetra3rs(cam, tetra_db, det, truth, n_stars))
+    return ours, tables, tetra
 
 
-def core_times(cam, catalog, database, frames, rows):
-    """Solve time of the lost-in-space core alone (centroid arrays in, verified match out), solved frames."""
-    options = StarIdOptions(mag_limit=cam.mag_limit, mode="lost_in_space")
-    times = []
-    for (det, _, _), row in zip(frames, rows):
-        if row[0] != "solved":
-            continue
-        start = time.perf_counter()
-        prepared = prepare_detections(det, cam.camera, options)
-        solve_lost_in_space(prepared, cam.camera, database, catalog, EPOCH, options)
-        times.append((time.perf_counter() - start) * 1e3)
+def sigma_check(rows, label: str) -> None:
+    """rms of the attitude error in units of the reported σ per axis, and observed vs reported pointing scatter."""
+    z = np.array([r[3] for r in rows if r[0] == "solved"])
+    pointing = np.array([r[4] for r in rows if r[0] == "solved"])
+    if not len(z):
+        return
+    rms = np.sqrt(np.mean(z ** 2, axis=0))
+    observed = np.sqrt(np.mean(pointing[:, 0] ** 2) / 2.0)  # per axis
+    reported = np.sqrt(np.mean(pointing[:, 1] ** 2))
+    print(f"  opnav sigma check ({label}): rms(error/sigma) roll {rms[0]:.3f}, v {rms[1]:.3f}, w {rms[2]:.3f}; "
+          f"observed per-axis pointing scatter {observed:.3f}\" vs reported sigma {reported:.3f}\" "
+          f"(ratio {observed / reported:.3f})")
+
+
+BLOCK_FRAMES = 50
+"""Frames per block of :func:`run_in_blocks`."""
+
+
+def run_in_blocks(cam, catalog, database, tetra_db, frames) -> dict[str, float]:
+    """Median solve times with warm caches: blocks of BLOCK_FRAMES frames, each solved by opnav (arrays), opnav
+    (tables) and tetra3rs in turn, so that a drift of the machine's speed touches all alike."""
+    rows: dict[str, list] = {"opnav": [], "opnav identify_stars": [], "tetra3rs": []}
+    for start in range(0, len(frames), BLOCK_FRAMES):
+        block = frames[start:start + BLOCK_FRAMES]
+        rows["opnav"] += run_opnav(cam, catalog, database, block)
+        rows["opnav identify_stars"] += run_opnav(cam, catalog, database, block, api="table")
+        if tetra_db is not None:
+            rows["tetra3rs"] += run_tetra3rs(cam, tetra_db, block)
+    return {k: solved_median(v) for k, v in rows.items() if v}
+
+
+def solved_median(rows) -> float:
+    """Median solve time (ms) of the solved frames."""
+    times = [r[1] for r in rows if r[0] == "solved"]
     return float(np.median(times)) if times else float("nan")
+
+
+def print_ratios(medians: dict[str, float], label: str) -> None:
+    """Median solve-time ratios of each opnav timing to each peer's, on the same frames."""
+    for ours_key in [k for k in medians if k.startswith("opnav")]:
+        ratios = ", ".join(f"{ours_key}/{k} = {medians[ours_key] / v:.2f}" for k, v in medians.items()
+                           if not k.startswith("opnav"))
+        if ratios:
+            print(f"  median solve-time ratios ({label}): {ratios}")
 
 
 def tetra3rs_database(cam: BenchCamera):
@@ -200,25 +269,26 @@ def tetra3rs_database(cam: BenchCamera):
     return db, build, True
 
 
-def run_tetra3rs(cam, db, frames):
-    rows = []
+def solve_tetra3rs(cam, db, det: pd.DataFrame, truth, n_stars: int):
+    """One frame by tetra3rs (centred pixel coordinates, brightest first); (outcome, ms, stars in frame)."""
     w, h = cam.camera.width_px, cam.camera.height_px
-    for det, truth, n_stars in frames:
-        pts = np.column_stack([det["x_px"] - w / 2, det["y_px"] - h / 2, det["flux"]]).astype(float)
-        pts = pts[np.argsort(-pts[:, 2])]
-        start = time.perf_counter()
-        r = db.solve_from_centroids(pts, fov_estimate_deg=cam.camera.fov_x_deg, fov_max_error_deg=0.05,
-                                    image_shape=(h, w), solve_timeout_ms=200)
-        ms = (time.perf_counter() - start) * 1e3
-        if not r:
-            rows.append(("none", ms, n_stars))
-            continue
-        if truth is None:
-            rows.append(("wrong", ms, n_stars))
-            continue
-        e = boresight_error_arcsec(r.ra_deg, r.dec_deg, truth)
-        rows.append(("solved" if e <= 60 else "wrong", ms, n_stars))
-    return rows
+    pts = np.column_stack([det["x_px"] - w / 2, det["y_px"] - h / 2, det["flux"]]).astype(float)
+    pts = pts[np.argsort(-pts[:, 2])]
+    start = time.perf_counter()
+    r = db.solve_from_centroids(pts, fov_estimate_deg=cam.camera.fov_x_deg, fov_max_error_deg=0.05,
+                                image_shape=(h, w), solve_timeout_ms=200)
+    ms = (time.perf_counter() - start) * 1e3
+    if not r:
+        return ("none", ms, n_stars)
+    if truth is None:
+        return ("wrong", ms, n_stars)
+    e = boresight_error_arcsec(r.ra_deg, r.dec_deg, truth)
+    return ("solved" if e <= 60 else "wrong", ms, n_stars)
+
+
+def run_tetra3rs(cam, db, frames):
+    """:func:`solve_tetra3rs` on every frame."""
+    return [solve_tetra3rs(cam, db, det, truth, n_stars) for det, truth, n_stars in frames]
 
 
 def cedar_database(cam: BenchCamera):
@@ -316,72 +386,60 @@ def main() -> None:
         print(f"  database opnav: {len(database.patterns)} patterns, {database.size_bytes / 1e6:.1f} MB in memory, "
               f"{path.stat().st_size / 1e6:.1f} MB file, built in {build_s:.1f} s (FOV {database.options.fov_min_deg}–"
               f"{database.options.fov_max_deg}° narrow side)")
-        medians = {}
         if not args.no_tetra3rs:
             db, t_build, fresh = tetra3rs_database(cam)
+            print(f"  database tetra3rs: FOV {cam.cedar_fov[0]}–{cam.cedar_fov[1]}° (horizontal), G <= {cam.mag_limit}, "
+                  f"{'built' if fresh else 'cached, built'} in {t_build:.1f} s")
         if not args.no_cedar and CEDAR_PY.exists():
             db_path, c_build = cedar_database(cam)
+            print(f"  database cedar-solve: FOV {cam.cedar_fov[0]}–{cam.cedar_fov[1]}°, Hp <= {cam.mag_limit}, "
+                  f"{db_path.stat().st_size / 1e6:.1f} MB, built in {c_build:.1f} s")
+        warm = make_frames(cam, catalog, 3, seed=99)
+        run_opnav(cam, catalog, database, warm)  # compiled kernels: loaded from the on-disk cache (or compiled) once
+        batches = []
         if not args.skip_lists:
             frames = make_frames(cam, catalog, args.frames, seed=1 if key == "navcam" else 2)
             counts = [len(f[0]) for f in frames]
             noise = [(d, None, 0) for d in random_lists(cam, counts[: args.random] if args.random <= len(counts)
                                                         else np.resize(counts, args.random), seed=3)]
-            ours = run_opnav(cam, catalog, database, frames)
-            medians["opnav"] = summarize("opnav", ours)
-            medians["opnav core"] = core_times(cam, catalog, database, frames, ours)
-            print(f"  opnav core (centroid arrays -> verified attitude, no DataFrames): median {medians['opnav core']:.3f} ms")
-            z = np.array([r[3] for r in ours if r[0] == "solved"])
-            pointing = np.array([r[4] for r in ours if r[0] == "solved"])
-            if len(z):
-                rms = np.sqrt(np.mean(z ** 2, axis=0))
-                observed = np.sqrt(np.mean(pointing[:, 0] ** 2) / 2.0)  # per axis
-                reported = np.sqrt(np.mean(pointing[:, 1] ** 2))
-                print(f"  opnav sigma check: rms(error/sigma) roll {rms[0]:.3f}, v {rms[1]:.3f}, w {rms[2]:.3f}; "
-                      f"observed per-axis pointing scatter {observed:.3f}\" vs reported sigma {reported:.3f}\" "
-                      f"(ratio {observed / reported:.3f})")
-            noise_ours = run_opnav(cam, catalog, database, noise)
-            print(f"  random lists: opnav solutions {sum(r[0] != 'none' for r in noise_ours)} / {len(noise)}", end="")
-            if not args.no_tetra3rs:
-                print()
-                print(f"  database tetra3rs: FOV {cam.cedar_fov[0]}–{cam.cedar_fov[1]}° (horizontal), G <= {cam.mag_limit}, "
-                      f"{'built' if fresh else 'cached, built'} in {t_build:.1f} s")
-                medians["tetra3rs"] = summarize("tetra3rs", run_tetra3rs(cam, db, frames))
-                noise_t = run_tetra3rs(cam, db, noise)
-                print(f"  random lists: tetra3rs solutions {sum(r[0] != 'none' for r in noise_t)} / {len(noise)}", end="")
-            if not args.no_cedar and CEDAR_PY.exists():
-                print()
-                size = db_path.stat().st_size / 1e6
-                print(f"  database cedar-solve: FOV {cam.cedar_fov[0]}–{cam.cedar_fov[1]}°, Hp <= {cam.mag_limit}, "
-                      f"{size:.1f} MB, built in {c_build:.1f} s")
-                medians["cedar"] = summarize("cedar-solve", run_cedar(cam, db_path, frames, key))
-                noise_c = run_cedar(cam, db_path, noise, key + "_random")
-                print(f"  random lists: cedar-solve solutions {sum(r[0] != 'none' for r in noise_c)} / {len(noise)}", end="")
-            print()
+            batches.append(("centroid lists", key, frames, noise))
         if args.rendered:
             start = time.perf_counter()
             rendered = rendered_frames(cam, args.rendered, seed=11 if key == "navcam" else 12)
             print(f"  rendered frames: {len(rendered)} rendered and detected in {time.perf_counter() - start:.0f} s "
                   f"(stars to Hp {cam.mag_limit + 1}, 'stars' below = catalog stars <= Hp {cam.mag_limit} in frame)")
-            ours_r = run_opnav(cam, catalog, database, rendered)
-            summarize("opnav", ours_r)
-            z = np.array([r[3] for r in ours_r if r[0] == "solved"])
-            pointing = np.array([r[4] for r in ours_r if r[0] == "solved"])
-            if len(z):
-                rms = np.sqrt(np.mean(z ** 2, axis=0))
-                observed = np.sqrt(np.mean(pointing[:, 0] ** 2) / 2.0)
-                reported = np.sqrt(np.mean(pointing[:, 1] ** 2))
-                print(f"  opnav sigma check (rendered): rms(error/sigma) roll {rms[0]:.3f}, v {rms[1]:.3f}, "
-                      f"w {rms[2]:.3f}; observed {observed:.3f}\" vs reported {reported:.3f}\" "
-                      f"(ratio {observed / reported:.3f})")
+            batches.append(("rendered frames", key + "_rendered", rendered, []))
+        for label, tag, frames, noise in batches:
+            print(f"  -- {label}")
+            medians = {}
+            ours, table_rows, tetra_rows = run_interleaved(cam, catalog, database,
+                                                           None if args.no_tetra3rs else db, frames)
+            medians["opnav"] = summarize("opnav", ours)
+            medians["opnav identify_stars"] = float(np.median([r[1] for r in table_rows if r[0] == "solved"]))
+            print(f"  opnav identify_stars (detections DataFrame in, stars DataFrame out): median "
+                  f"{medians['opnav identify_stars']:.3f} ms; same outcomes: "
+                  f"{[r[0] for r in table_rows] == [r[0] for r in ours]}")
+            sigma_check(ours, label)
+            if noise:
+                noise_ours = run_opnav(cam, catalog, database, noise)
+                print(f"  random lists: opnav solutions {sum(r[0] != 'none' for r in noise_ours)} / {len(noise)}")
             if not args.no_tetra3rs:
-                summarize("tetra3rs", run_tetra3rs(cam, db, rendered))
+                medians["tetra3rs"] = summarize("tetra3rs", tetra_rows)
+                if noise:
+                    noise_t = run_tetra3rs(cam, db, noise)
+                    print(f"  random lists: tetra3rs solutions {sum(r[0] != 'none' for r in noise_t)} / {len(noise)}")
             if not args.no_cedar and CEDAR_PY.exists():
-                summarize("cedar-solve", run_cedar(cam, db_path, rendered, key + "_rendered"))
-        for ours_key in [k for k in ("opnav", "opnav core") if k in medians]:
-            ratios = ", ".join(f"{ours_key}/{k} = {medians[ours_key] / v:.2f}" for k, v in medians.items()
-                               if not k.startswith("opnav"))
-            print(f"  median solve-time ratios: {ratios}")
-
+                medians["cedar"] = summarize("cedar-solve", run_cedar(cam, db_path, frames, tag))
+                if noise:
+                    noise_c = run_cedar(cam, db_path, noise, tag + "_random")
+                    print(f"  random lists: cedar-solve solutions {sum(r[0] != 'none' for r in noise_c)} / {len(noise)}")
+            print_ratios(medians, f"{label}, opnav and tetra3rs interleaved frame by frame: caches cold, as in a pipeline")
+            sequence = run_in_blocks(cam, catalog, database, None if args.no_tetra3rs else db, frames)
+            if "cedar" in medians:
+                sequence["cedar"] = medians["cedar"]
+            print(f"  in blocks of {BLOCK_FRAMES} frames (each solver through a block, then the next: caches warm): "
+                  "median solve " + ", ".join(f"{k} {v:.3f} ms" for k, v in sequence.items()))
+            print_ratios(sequence, f"{label}, in blocks")
 
 if __name__ == "__main__":
     main()

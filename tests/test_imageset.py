@@ -82,3 +82,20 @@ def test_header_prior_reaches_star_id_options(tmp_path, repo_root):
     (tmp_path / "broken.json").write_text("{}")
     with pytest.raises(InputError, match="broken.json"):
         header_attitude_prior(tmp_path / "broken.json")
+
+
+def test_pds_header_prior_form_is_validated(tmp_path, repo_root):
+    """``pds.header_prior`` picks the WCS or the quaternion form of a fetched frame's prior; nothing else."""
+    spec = yaml.safe_load((repo_root / "config/imagesets/paper_lorri_pds.yaml").read_text())
+    folder = tmp_path / "config" / "imagesets"
+    folder.mkdir(parents=True)
+    path = folder / "paper_lorri_pds.yaml"
+    for form in ("wcs", "quaternion"):
+        spec["pds"]["header_prior"] = form
+        path.write_text(yaml.safe_dump(spec))
+        assert load_imageset(path).spec["pds"]["header_prior"] == form
+    spec["pds"]["header_prior"] = "spacecraft"
+    path.write_text(yaml.safe_dump(spec))
+    with pytest.raises(InputError) as info:
+        load_imageset(path)
+    assert str(path) in str(info.value) and "pds.header_prior" in str(info.value)

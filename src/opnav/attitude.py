@@ -21,6 +21,7 @@ and Control*, Springer 2014, §5.5 (covariance).
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,7 +29,9 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 from opnav.errors import NoSolutionError
-from opnav.frames import radec_to_unit, unit_to_radec
+from opnav.frames import radec_to_unit
+from opnav.wahba_core import (METHOD_QMETHOD, METHOD_SVD, WAHBA_BAD_SIGMA, WAHBA_COLLINEAR, WAHBA_NOT_FINITE,
+                               fit_core, solve_wahba)
 
 RAD_TO_ARCSEC = 180.0 * 3600.0 / np.pi
 
@@ -47,6 +50,49 @@ class WahbaSolution:
     """3×3 covariance of the small rotation error about the camera axes (u, v, w), rad²."""
     residuals_rad: NDArray[np.float64]
     """Angle between each measured and each rotated reference vector, radians."""
+    chi2: float
+    """Σ (residualᵢ/σᵢ)² with the σ given (Σ residualᵢ² in rad² when none were)."""
+
+
+def _validated(body_vectors: ArrayLike, reference_vectors: ArrayLike,
+               sigmas_rad: ArrayLike | None) -> tuple[NDArray, NDArray, NDArray]:
+    """The (N, 3) arrays and the (N,) σ of a Wahba problem; AttitudeError for wrong shapes or too few.
+
+    Arrays are made C-contiguous float64, the one layout the compiled core is built for (another would
+    compile a second version on first use)."""
+    b = np.ascontiguousarray(body_vectors, dtype=float)
+    r = np.ascontiguousarray(reference_vectors, dtype=float)
+    if b.ndim == 1:
+        b, r = b.reshape(1, -1), r.reshape(1, -1)
+    if b.shape != r.shape or b.ndim != 2 or b.shape[1] != 3:
+        raise AttitudeError(f"body and reference vectors must both be (N, 3), got {b.shape} and {r.shape}")
+    if len(b) < 2:
+        raise AttitudeError(f"an attitude needs at least 2 star directions, got {len(b)}")
+    if sigmas_rad is None:
+        return b, r, np.ones(len(b))
+    sigmas = np.asarray(sigmas_rad, dtype=float)
+    sigmas = np.full(len(b), float(sigmas)) if sigmas.ndim == 0 else np.ascontiguousarray(sigmas)
+    if sigmas.shape != (len(b),):
+        raise AttitudeError(f"direction uncertainties must be one per direction, got shape {sigmas.shape}")
+    return b, r, sigmas
+
+
+def _raise_for(status: int) -> None:
+    """The AttitudeError of a failed compiled solve (opnav.wahba_core status codes)."""
+    if status == WAHBA_NOT_FINITE:
+        raise AttitudeError("star directions contain NaN, infinite or zero vectors")
+    if status == WAHBA_BAD_SIGMA:
+        raise AttitudeError("direction uncertainties must be positive")
+    if status == WAHBA_COLLINEAR:
+        raise AttitudeError("star directions are collinear: the roll about them is undetermined")
+
+
+def _solve(body_vectors: ArrayLike, reference_vectors: ArrayLike, sigmas_rad: ArrayLike | None,
+           method: int) -> WahbaSolution:
+    b, r, sigmas = _validated(body_vectors, reference_vectors, sigmas_rad)
+    status, matrix, covariance, residuals, chi2 = solve_wahba(b, r, sigmas, method)
+    _raise_for(status)
+    return WahbaSolution(matrix, covariance, residuals, float(chi2))
 
 
 def wahba_svd(body_vectors: ArrayLike, reference_vectors: ArrayLike,
@@ -58,39 +104,50 @@ def wahba_svd(body_vectors: ArrayLike, reference_vectors: ArrayLike,
     1-σ angular error of each measured vector (radians; equal weights when None,
     and then the covariance is scaled by 1 rad², i.e. it is a shape only).
     Needs N >= 2 non-collinear directions; raises :class:`AttitudeError` otherwise.
+    The arithmetic is compiled (opnav.wahba_core).
     """
-    b = np.atleast_2d(np.asarray(body_vectors, dtype=float))
-    r = np.atleast_2d(np.asarray(reference_vectors, dtype=float))
-    if b.shape != r.shape or b.shape[-1] != 3:
-        raise AttitudeError(f"body and reference vectors must both be (N, 3), got {b.shape} and {r.shape}")
-    if len(b) < 2:
-        raise AttitudeError(f"an attitude needs at least 2 star directions, got {len(b)}")
-    if not (np.all(np.isfinite(b)) and np.all(np.isfinite(r))):
-        raise AttitudeError("star directions contain NaN or infinite values")
-    b = b / np.linalg.norm(b, axis=1, keepdims=True)
-    r = r / np.linalg.norm(r, axis=1, keepdims=True)
-    sigmas = np.ones(len(b)) if sigmas_rad is None else np.broadcast_to(np.asarray(sigmas_rad, float), (len(b),))
-    if np.any(~(sigmas > 0)):
-        raise AttitudeError("direction uncertainties must be positive")
-    weights = 1.0 / sigmas**2
-    profile = (weights[:, None, None] * b[:, :, None] * r[:, None, :]).sum(axis=0)
-    u, s, vt = np.linalg.svd(profile)
-    sign = np.linalg.det(u) * np.linalg.det(vt)
-    matrix = u @ np.diag([1.0, 1.0, sign]) @ vt
-    # Fisher information of the rotation error: sum w_i (I - b_i b_i^T).
-    information = (weights[:, None, None] * (np.eye(3) - b[:, :, None] * b[:, None, :])).sum(axis=0)
-    if np.linalg.cond(information) > 1e12:
-        raise AttitudeError("star directions are collinear: the roll about them is undetermined")
-    rotated = r @ matrix.T
-    cosines = np.clip(np.einsum("ij,ij->i", rotated, b), -1.0, 1.0)
-    residuals = np.arccos(cosines)
-    return WahbaSolution(matrix, np.linalg.inv(information), residuals)
+    return _solve(body_vectors, reference_vectors, sigmas_rad, METHOD_SVD)
+
+
+def wahba_qmethod(body_vectors: ArrayLike, reference_vectors: ArrayLike,
+                  sigmas_rad: ArrayLike | None = None) -> WahbaSolution:
+    """Solve Wahba's problem by Davenport's q-method (Markley & Crassidis 2014, §5.3.1).
+
+    Same inputs, outputs and errors as :func:`wahba_svd`. The optimal quaternion is
+    the eigenvector of Davenport's 4×4 matrix K with the largest eigenvalue; it is
+    converted with Shuster's scalar-last formula A(q) = (q₄² − |q|²)I + 2qqᵀ − 2q₄[q×].
+    Both methods minimise the same loss and agree to rounding error; the q-method
+    is kept as an independent cross-check of the SVD solution.
+    """
+    return _solve(body_vectors, reference_vectors, sigmas_rad, METHOD_QMETHOD)
 
 
 def matrix_to_quaternion(matrix: ArrayLike) -> NDArray[np.float64]:
-    """Scalar-first quaternion (q_w, q_x, q_y, q_z), q_w >= 0, of a rotation matrix."""
-    q = Rotation.from_matrix(np.asarray(matrix, dtype=float)).as_quat(scalar_first=True)
-    return q if q[0] >= 0 else -q
+    """Scalar-first quaternion (q_w, q_x, q_y, q_z), q_w >= 0, of a rotation matrix.
+
+    The same rotation as scipy's ``Rotation.from_matrix(matrix)`` (module docstring), by Shepperd's
+    method (S. W. Shepperd, "Quaternion from rotation matrix", J. Guidance Control 1(3), 1978): the
+    largest of the four squared components is taken from the diagonal and the others from the
+    off-diagonal terms divided by it, which keeps full precision for every rotation.
+    """
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.asarray(matrix, dtype=float).tolist()
+    trace = m00 + m11 + m22
+    largest = max(trace, m00, m11, m22)
+    # rotating ICRF vectors into camera components: q = (w, x, y, z) with m = R(q)
+    if largest == trace:
+        w = 0.5 * math.sqrt(1.0 + trace)
+        q = (w, (m21 - m12) / (4.0 * w), (m02 - m20) / (4.0 * w), (m10 - m01) / (4.0 * w))
+    elif largest == m00:
+        x = 0.5 * math.sqrt(1.0 + m00 - m11 - m22)
+        q = ((m21 - m12) / (4.0 * x), x, (m01 + m10) / (4.0 * x), (m02 + m20) / (4.0 * x))
+    elif largest == m11:
+        y = 0.5 * math.sqrt(1.0 - m00 + m11 - m22)
+        q = ((m02 - m20) / (4.0 * y), (m01 + m10) / (4.0 * y), y, (m12 + m21) / (4.0 * y))
+    else:
+        z = 0.5 * math.sqrt(1.0 - m00 - m11 + m22)
+        q = ((m10 - m01) / (4.0 * z), (m02 + m20) / (4.0 * z), (m12 + m21) / (4.0 * z), z)
+    quaternion = np.array(q) / math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+    return quaternion if quaternion[0] >= 0 else -quaternion
 
 
 def quaternion_to_matrix(q_wxyz: ArrayLike) -> NDArray[np.float64]:
@@ -111,13 +168,13 @@ def attitude_from_radec_roll(ra_deg: float, dec_deg: float, roll_deg: float) -> 
 
 def radec_roll_from_attitude(matrix: ArrayLike) -> tuple[float, float, float]:
     """Boresight RA in [0, 360), Dec and roll in [0, 360) (degrees) of an ICRF -> camera matrix."""
-    m = np.asarray(matrix, dtype=float)
-    boresight, w_axis = m[0], m[2]
-    ra, dec = unit_to_radec(boresight)
-    north = np.array([-np.sin(dec) * np.cos(ra), -np.sin(dec) * np.sin(ra), np.cos(dec)])
-    east = np.array([-np.sin(ra), np.cos(ra), 0.0])
-    roll = np.arctan2(w_axis @ east, w_axis @ north)
-    return float(np.degrees(ra)), float(np.degrees(dec)), float(np.degrees(roll) % 360.0)
+    (bx, by, bz), _, (wx, wy, wz) = np.asarray(matrix, dtype=float).tolist()
+    ra = math.atan2(by, bx) % (2.0 * math.pi)
+    dec = math.atan2(bz, math.hypot(bx, by))
+    north = (-math.sin(dec) * math.cos(ra), -math.sin(dec) * math.sin(ra), math.cos(dec))
+    east = (-math.sin(ra), math.cos(ra), 0.0)
+    roll = math.atan2(wx * east[0] + wy * east[1], wx * north[0] + wy * north[1] + wz * north[2])
+    return math.degrees(ra), math.degrees(dec), math.degrees(roll) % 360.0
 
 
 def rotation_angle_rad(matrix_a: ArrayLike, matrix_b: ArrayLike) -> float:
@@ -126,43 +183,8 @@ def rotation_angle_rad(matrix_a: ArrayLike, matrix_b: ArrayLike) -> float:
     return float(Rotation.from_matrix(delta).magnitude())
 
 
-def wahba_qmethod(body_vectors: ArrayLike, reference_vectors: ArrayLike,
-                  sigmas_rad: ArrayLike | None = None) -> WahbaSolution:
-    """Solve Wahba's problem by Davenport's q-method (Markley & Crassidis 2014, §5.3.1).
-
-    Same inputs, outputs and errors as :func:`wahba_svd`. The optimal quaternion is
-    the eigenvector of Davenport's 4×4 matrix K with the largest eigenvalue; it is
-    converted with Shuster's scalar-last formula A(q) = (q₄² − |q|²)I + 2qqᵀ − 2q₄[q×].
-    Both methods minimise the same loss and agree to rounding error; the q-method
-    is kept as an independent cross-check of the SVD solution.
-    """
-    reference = wahba_svd(body_vectors, reference_vectors, sigmas_rad)  # validation, covariance, residual shape
-    b = np.atleast_2d(np.asarray(body_vectors, dtype=float))
-    r = np.atleast_2d(np.asarray(reference_vectors, dtype=float))
-    b = b / np.linalg.norm(b, axis=1, keepdims=True)
-    r = r / np.linalg.norm(r, axis=1, keepdims=True)
-    sigmas = np.ones(len(b)) if sigmas_rad is None else np.broadcast_to(np.asarray(sigmas_rad, float), (len(b),))
-    weights = 1.0 / sigmas**2
-    profile = (weights[:, None, None] * b[:, :, None] * r[:, None, :]).sum(axis=0)
-    trace = np.trace(profile)
-    s_matrix = profile + profile.T
-    z = np.array([profile[1, 2] - profile[2, 1], profile[2, 0] - profile[0, 2], profile[0, 1] - profile[1, 0]])
-    k_matrix = np.zeros((4, 4))
-    k_matrix[:3, :3] = s_matrix - trace * np.eye(3)
-    k_matrix[:3, 3] = z
-    k_matrix[3, :3] = z
-    k_matrix[3, 3] = trace
-    _, vectors = np.linalg.eigh(k_matrix)
-    q_vec, q4 = vectors[:3, -1], vectors[3, -1]
-    cross = np.array([[0.0, -q_vec[2], q_vec[1]], [q_vec[2], 0.0, -q_vec[0]], [-q_vec[1], q_vec[0], 0.0]])
-    matrix = (q4 * q4 - q_vec @ q_vec) * np.eye(3) + 2.0 * np.outer(q_vec, q_vec) - 2.0 * q4 * cross
-    rotated = r @ matrix.T
-    residuals = np.arccos(np.clip(np.einsum("ij,ij->i", rotated, b), -1.0, 1.0))
-    return WahbaSolution(matrix, reference.covariance_rad2, residuals)
-
-
-WAHBA_METHODS = {"svd": wahba_svd, "q-method": wahba_qmethod}
-"""Wahba solvers by name."""
+WAHBA_METHODS = {"svd": METHOD_SVD, "q-method": METHOD_QMETHOD}
+"""Wahba solvers by name (opnav.wahba_core codes)."""
 
 OUTLIER_K_SIGMA = 4.0
 """Default rejection threshold: a star whose residual exceeds k·σ of its direction is dropped once.
@@ -227,35 +249,18 @@ def fit_attitude(body_vectors: ArrayLike, reference_vectors: ArrayLike, sigmas_r
     Raises :class:`AttitudeError` for too few or collinear stars, or an unknown method.
     """
     try:
-        solver = WAHBA_METHODS[method]
+        code = WAHBA_METHODS[method]
     except KeyError:
         raise AttitudeError(f"unknown Wahba method {method!r}; known: {sorted(WAHBA_METHODS)}") from None
     b = np.atleast_2d(np.asarray(body_vectors, dtype=float))
-    r = np.atleast_2d(np.asarray(reference_vectors, dtype=float))
-    sigmas = np.broadcast_to(np.asarray(sigmas_rad, dtype=float), (len(b),)).copy()
     if len(b) < min_stars:
         raise AttitudeError(f"an attitude fit needs at least {min_stars} stars, got {len(b)}")
-    solution = solver(b, r, sigmas)
-    inliers = np.ones(len(b), dtype=bool)
-    if k_sigma is not None:
-        # A gross outlier inflates every residual of the first fit, so the scale is the larger of each
-        # star's σ and a robust σ from the residuals (median of a Rayleigh variate = 1.1774 σ).
-        robust_sigma = np.median(solution.residuals_rad) / 1.1774
-        outliers = solution.residuals_rad > k_sigma * np.maximum(sigmas, robust_sigma)
-        if outliers.any():
-            if len(b) - outliers.sum() >= min_stars:
-                inliers = ~outliers
-                refit = solver(b[inliers], r[inliers], sigmas[inliers])
-                rotated = r @ refit.matrix.T
-                cosines = np.clip(np.einsum("ij,ij->i", rotated, b / np.linalg.norm(b, axis=1, keepdims=True)), -1, 1)
-                solution = WahbaSolution(refit.matrix, refit.covariance_rad2, np.arccos(cosines))
-            else:
-                logging.getLogger(__name__).info(
-                    "outlier rejection would leave fewer than %d stars; keeping all %d", min_stars, len(b))
-    factor = 1.0
-    dof = 2 * int(inliers.sum()) - 3
-    if scale_by_residuals and dof > 0:
-        chi2 = float(np.sum((solution.residuals_rad[inliers] / sigmas[inliers]) ** 2))
-        factor = max(1.0, chi2 / dof)
-    return AttitudeFit(solution.matrix, solution.covariance_rad2 * factor, solution.residuals_rad * RAD_TO_ARCSEC,
-                       inliers, method, float("nan") if k_sigma is None else float(k_sigma), factor)
+    b, r, sigmas = _validated(b, reference_vectors, sigmas_rad)
+    status, matrix, covariance, residuals, inliers, factor, kept_all = fit_core(
+        b, r, sigmas, code, -1.0 if k_sigma is None else float(k_sigma), int(min_stars), bool(scale_by_residuals))
+    _raise_for(status)
+    if kept_all:
+        logging.getLogger(__name__).info("outlier rejection would leave fewer than %d stars; keeping all %d",
+                                         min_stars, len(b))
+    return AttitudeFit(matrix, covariance, residuals * RAD_TO_ARCSEC, inliers, method,
+                       float("nan") if k_sigma is None else float(k_sigma), float(factor))

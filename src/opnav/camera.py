@@ -53,7 +53,11 @@ def _as_xy(x_px: ArrayLike, y_px: ArrayLike) -> tuple[NDArray[np.float64], NDArr
 def _unit_from_normalized(sx: NDArray[np.float64], sy: NDArray[np.float64]) -> NDArray[np.float64]:
     """Paper Eq. 7 (corrected): (S_x', S_y') -> unit vector (S_u, S_v, S_w)."""
     su = 1.0 / np.sqrt(1.0 + sx * sx + sy * sy)
-    return np.stack([su, sx * su, sy * su], axis=-1)
+    out = np.empty(np.shape(su) + (3,))
+    out[..., 0] = su
+    np.multiply(sx, su, out=out[..., 1])
+    np.multiply(sy, su, out=out[..., 2])
+    return out
 
 
 def _normalized_from_unit(vectors_uvw: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -267,11 +271,13 @@ class PinholeCamera:
         when it does not converge.
         """
         x, y = _as_xy(x_px, y_px)
-        xd = (x - self.center_x_px) / self.focal_x_px
-        yd = (y - self.center_y_px) / self.focal_y_px
-        xn, yn = self.distortion.undistort(xd, yd)
         # image x right / y down -> S_x' = -x_n (v is left), S_y' = -y_n (w is up)
-        return _unit_from_normalized(-xn, -yn)
+        sx = (self.center_x_px - x) / self.focal_x_px
+        sy = (self.center_y_px - y) / self.focal_y_px
+        if not self.distortion.is_identity:
+            xn, yn = self.distortion.undistort(-sx, -sy)
+            sx, sy = -xn, -yn
+        return _unit_from_normalized(sx, sy)
 
     def uvw_to_pixel(self, vectors_uvw: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Pixel position(s) (x_px, y_px) of camera-frame direction(s) (..., 3), closed form."""

@@ -44,6 +44,7 @@ then filtered exactly at the epoch (chord distance 2·sin(θ/2)).
 from __future__ import annotations
 
 import functools
+import math
 import hashlib
 import logging
 from dataclasses import dataclass
@@ -72,17 +73,25 @@ _J2000_UTC = np.datetime64("2000-01-01T12:00:00", "ms")
 _COLUMNS = ["star_id", "ra_deg", "dec_deg", "pm_ra_cosdec_mas_yr", "pm_dec_mas_yr", "mag", "ref_epoch_jyear", "label"]
 
 
+@functools.lru_cache(maxsize=4096)
+def _iso_jyear(text: str) -> float | None:
+    """Julian year of an ISO UTC string (None if numpy cannot read it); the UTC–TDB offset (~69 s = 2e-6 yr)
+    is irrelevant to proper motion. Memoized: a pure function that star ID calls for every image."""
+    try:
+        seconds = (np.datetime64(text.strip().rstrip("Z"), "ms") - _J2000_UTC) / np.timedelta64(1, "s")
+    except ValueError:
+        return None
+    return 2000.0 + float(seconds) / (86400.0 * 365.25)
+
+
 def epoch_to_jyear(epoch_utc: str | Time | float) -> float:
     """Julian year (e.g. 2015.17) of a UTC ISO string, an astropy Time, or a number taken as a Julian year."""
     if isinstance(epoch_utc, (int, float, np.floating)):
         return float(epoch_utc)
     if isinstance(epoch_utc, str):
-        # fast path for ISO strings: the UTC–TDB offset (~69 s = 2e-6 yr) is irrelevant to proper motion
-        try:
-            seconds = (np.datetime64(epoch_utc.strip().rstrip("Z"), "ms") - _J2000_UTC) / np.timedelta64(1, "s")
-            return 2000.0 + float(seconds) / (86400.0 * 365.25)
-        except ValueError:
-            pass
+        jyear = _iso_jyear(epoch_utc)
+        if jyear is not None:
+            return jyear
     try:
         time = epoch_utc if isinstance(epoch_utc, Time) else Time(str(epoch_utc), scale="utc")
     except ValueError as error:
@@ -146,19 +155,22 @@ class StarCatalog:
         north = np.stack([-np.sin(dec) * np.cos(ra), -np.sin(dec) * np.sin(ra), np.cos(dec)], axis=-1)
         return MAS_TO_RAD * (self.pm_ra_cosdec_mas_yr[:, None] * east + self.pm_dec_mas_yr[:, None] * north)
 
+    @functools.cached_property
+    def motion_table(self) -> NDArray[np.float64]:
+        """(N, 7) per star: ICRF unit vector at its reference epoch, tangent proper motion (rad/yr, ICRF) and the
+        reference epoch (Julian year). Position at epoch t: normalize(row[0:3] + (t − row[6])·row[3:6]), as
+        :meth:`directions_icrf` does (one row per star: one gather serves a subset; the compiled star-ID
+        verification reads it)."""
+        return np.column_stack([self._reference_unit, self._tangent_motion_rad_yr, self.ref_epoch_jyear])
+
     def directions_icrf(self, epoch_utc: str | Time | float, index: ArrayLike | None = None) -> NDArray[np.float64]:
         """Unit vectors (N, 3), ICRF, with proper motion carried to ``epoch_utc`` (UTC ISO, Time or Julian year).
 
         ``index``: only these stars (positions), in that order.
         """
-        if index is None:
-            dt = epoch_to_jyear(epoch_utc) - self.ref_epoch_jyear
-            moved = self._reference_unit + dt[:, None] * self._tangent_motion_rad_yr
-        else:
-            idx = np.asarray(index, dtype=np.intp)
-            dt = epoch_to_jyear(epoch_utc) - self.ref_epoch_jyear[idx]
-            moved = self._reference_unit[idx] + dt[:, None] * self._tangent_motion_rad_yr[idx]
-        return moved / np.linalg.norm(moved, axis=1, keepdims=True)
+        rows = self.motion_table if index is None else self.motion_table[np.asarray(index, dtype=np.intp)]
+        moved = rows[:, :3] + (epoch_to_jyear(epoch_utc) - rows[:, 6:7]) * rows[:, 3:6]
+        return moved / np.sqrt((moved * moved).sum(axis=1))[:, None]
 
     def radec_deg(self, epoch_utc: str | Time | float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """ICRF RA in [0, 360) and Dec, degrees, at ``epoch_utc``."""
@@ -192,30 +204,45 @@ class StarCatalog:
         """Positions of the stars within ``radius_rad`` of the ICRF direction ``center_icrf`` at the epoch."""
         return self.cone_directions(center_icrf, radius_rad, epoch_utc, mag_limit)[0]
 
+    def cone_candidates(self, center_unit: NDArray[np.float64], radius_rad: float,
+                        epoch_utc: str | Time | float) -> NDArray[np.intp]:
+        """Ascending positions of every star that may lie within ``radius_rad`` of the ICRF unit vector
+        ``center_unit`` at the epoch: those within the radius plus the largest proper motion at their
+        reference epoch (a superset; :meth:`cone_directions` keeps the exact ones)."""
+        wide = min(np.pi, radius_rad + self.max_motion_rad(epoch_utc) + 1e-9)
+        return np.array(self._tree.query_ball_point(center_unit, 2.0 * math.sin(wide / 2.0), return_sorted=True),
+                        dtype=np.intp)
+
     def cone_directions(self, center_icrf: ArrayLike, radius_rad: float, epoch_utc: str | Time | float,
                         mag_limit: float | None = None) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
         """:meth:`cone_indices` and the ICRF unit vectors (N, 3) of those stars at the epoch, found together."""
         center = np.asarray(center_icrf, dtype=float)
-        if center.shape != (3,) or not np.all(np.isfinite(center)) or not np.linalg.norm(center) > 0:
+        norm = math.sqrt(float(center @ center)) if center.shape == (3,) else float("nan")
+        if not (math.isfinite(norm) and norm > 0.0):
             raise InputError(f"cone centre must be a finite, non-zero ICRF 3-vector, got {center!r}")
         if not 0.0 < radius_rad <= np.pi:
             raise InputError(f"cone radius must be in (0, π] radians, got {radius_rad}")
-        center = center / np.linalg.norm(center)
-        wide = min(np.pi, radius_rad + self.max_motion_rad(epoch_utc) + 1e-9)
-        candidates = np.asarray(self._tree.query_ball_point(center, 2.0 * np.sin(wide / 2.0), return_sorted=True),
-                                dtype=np.intp)
+        center = center / norm
+        candidates = self.cone_candidates(center, radius_rad, epoch_utc)
         if mag_limit is not None:
             candidates = candidates[self.mag[candidates] <= mag_limit]
         if not len(candidates):
             return candidates, np.zeros((0, 3))
         directions = self.directions_icrf(epoch_utc, candidates)
-        keep = directions @ center >= np.cos(radius_rad)
+        keep = directions @ center >= math.cos(radius_rad)
         return candidates[keep], directions[keep]  # ascending positions (the tree's sorted answer, masked)
 
     def cone(self, center_icrf: ArrayLike, radius_rad: float, epoch_utc: str | Time | float,
              mag_limit: float | None = None) -> StarCatalog:
         """Stars within ``radius_rad`` (radians) of ``center_icrf`` (ICRF vector) at the epoch, optionally mag ≤ limit."""
         return self.subset(self.cone_indices(center_icrf, radius_rad, epoch_utc, mag_limit))
+
+    @functools.cached_property
+    def faintest_mag(self) -> float:
+        """Largest magnitude, a missing (NaN) one counting as infinitely faint; −inf for an empty catalog."""
+        if not len(self.mag):
+            return float("-inf")
+        return float(np.where(np.isnan(self.mag), np.inf, self.mag).max())
 
     def brighter_than(self, mag_limit: float) -> StarCatalog:
         """Stars with a known magnitude ≤ ``mag_limit``."""

@@ -11,7 +11,8 @@ with log_to(snakemake.log[0]):
     if "metadata" in snakemake.input.keys():  # a fetched frame: its header pointing is the attitude prior
         from opnav.fetch.products import header_attitude_prior
 
+        form = (imageset.spec.get("pds") or {}).get("header_prior", "wcs")
         imageset = imageset.with_image_fields(
-            snakemake.wildcards.image, attitude_prior=header_attitude_prior(snakemake.input.metadata))
+            snakemake.wildcards.image, attitude_prior=header_attitude_prior(snakemake.input.metadata, form=form))
     run_starid(snakemake.input.detections, imageset, snakemake.wildcards.image,
                snakemake.output.stars, snakemake.output.attitude)

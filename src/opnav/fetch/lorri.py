@@ -13,8 +13,12 @@ EXPTIME    exposure, s
 SFORMAT    binning, ``'1X1     '`` or ``'4X4     '``
 SPCBRRA/   boresight RA/Dec, degrees, EME J2000 (ICRF to ~20 mas)
 SPCBRDEC
-SPCQA,     quaternion J2000 → instrument (NH_LORRI, SPICE convention,
-SPCQX-Z    scalar first: A = cos(θ/2)), as in the label's ``QUATERNION``
+SPCQA,     NH_LORRI attitude quaternion, scalar first (SPCQA = cos(θ/2)), SPICE
+SPCQX-Z    formula; its matrix (SPICE q2m = opnav quaternion_to_matrix) takes
+           NH_LORRI components to J2000 ones (header comment: "Quaternion to
+           transform instrument vectors to EME J2000 vectors"): it rotates the
+           J2000 axes onto the NH_LORRI axes. The label's ``QUATERNION`` is the
+           spacecraft's (NH_SPACECRAFT, the header's SPCSCQ*), not LORRI's.
 SPCSSCX-Z  **Sun relative to the spacecraft**, km, EME J2000 ("Sun vec wrt
            S/C observer"): the spacecraft's heliocentric position is minus it
 CRPIX/CRVAL/CD/PC/CTYPE (+ SIP A_p_q, B_p_q)  the WCS
@@ -36,6 +40,20 @@ maps opnav pixels (x = column + 0.5, y = row + 0.5) to the same sky.
 :func:`prior_attitude_from_wcs` then gives the ICRF → camera (uvw: u
 boresight, v left, w up) attitude of that orientation; a mirrored sky
 (det = −1) is refused because no pinhole camera sees one.
+
+:func:`prior_attitude_from_quaternion` gives the same prior from SPCQ*:
+A = M · C(q)ᵀ with C(q) = quaternion_to_matrix(q) (NH_LORRI → J2000) and the
+fixed alignment :data:`NH_LORRI_TO_CAMERA` M (u = −Z_LORRI, the boresight;
+v = −X_LORRI, image left; w = +Y_LORRI, image up, in the opnav orientation).
+Checked on real products (the numbers are in docs/starid.md): on the Level-2
+header of lor_0030713591_0x633_sci (4×4, 2007-01-10) the quaternion prior and
+the WCS prior differ by 5.8″ (one binned pixel along each image axis: the
+SOC's WCS puts the SPICE boresight at CRPIX 127.5, the image centre is at
+128.5) and by 0.3″ in roll; the transposed or mirrored alignment is off by
+~90° or flips the sky. With the spacecraft-to-LORRI rotation of that header,
+the label quaternion of lor_0284676508_0x630_sci (1×1, 2015) puts Pluto within
+1.3 px of the label's APPROX_TARGET_LINE/SAMPLE and north at the label's
+CELESTIAL_NORTH_CLOCK_ANGLE (27.8°).
 """
 
 from __future__ import annotations
@@ -60,6 +78,13 @@ MISSING_VALUE = -1e32
 """The NH pipeline's marker for geometry it could not compute."""
 UTC_TDB_CONSISTENCY_S = 0.05
 """Largest accepted difference between SPCUTCAL/SPCUTCJD and SPCSCET, seconds (SPCUTCJD has 7 decimals ≈ 9 ms)."""
+NH_LORRI_TO_CAMERA = ((0.0, 0.0, -1.0), (-1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+"""NH_LORRI frame → opnav uvw for the opnav orientation of a LINE UP / SAMPLE RIGHT product (rows
+reversed): rows are u = −Z (boresight), v = −X (image left), w = +Y (image up) in NH_LORRI (module docstring)."""
+HEADER_QUATERNION_ORDER = "scalar_first"
+"""Component order of SPCQA, SPCQX, SPCQY, SPCQZ."""
+HEADER_QUATERNION_DIRECTION = "instrument_to_icrf"
+"""What the matrix of the SPCQ* quaternion transforms (opnav.starid.prior conventions)."""
 WCS_KEY = re.compile(r"^(CRPIX\d|CRVAL\d|CDELT\d|CTYPE\d|CUNIT\d|CROTA\d|CD\d_\d|PC\d_\d|PC0\d_0\d|LONPOLE|LATPOLE|"
                      r"RADESYS|EQUINOX|WCSAXES|[AB]P?_ORDER|[AB]P?_\d+_\d+|[AB]P?_DMAX)$")
 
@@ -107,7 +132,9 @@ class LorriMetadata:
     header_boresight_ra_deg: float
     header_boresight_dec_deg: float
     header_quaternion_j2000_to_lorri_wxyz: tuple[float, float, float, float]
-    """SPCQA, SPCQX, SPCQY, SPCQZ as written: J2000 → NH_LORRI frame (not opnav's uvw)."""
+    """SPCQA, SPCQX, SPCQY, SPCQZ as written: rotates the J2000 axes onto the NH_LORRI axes, so its matrix
+    takes NH_LORRI components to J2000 (order ``scalar_first``, direction ``instrument_to_icrf``); NH_LORRI is
+    not opnav's uvw (:data:`NH_LORRI_TO_CAMERA`)."""
     sun_from_spacecraft_icrf_km: tuple[float, float, float]
     """SPCSSCX/Y/Z: the Sun's position relative to the spacecraft, EME J2000 ≈ ICRF, km."""
     target: str
@@ -274,7 +301,7 @@ def pixel_to_icrf(wcs: Any, x_px: Any, y_px: Any) -> NDArray[np.float64]:
 
 @dataclass(frozen=True)
 class PriorAttitude:
-    """A-priori attitude from the header WCS: ICRF → camera (uvw), a prior not truth."""
+    """A-priori attitude from the header (WCS or quaternion): ICRF → camera (uvw), a prior not truth."""
 
     matrix: NDArray[np.float64]
     q_wxyz: tuple[float, float, float, float]
@@ -282,7 +309,7 @@ class PriorAttitude:
     dec_deg: float
     roll_deg: float
     pixel_scale_arcsec: float
-    """Mean pixel scale at the image centre, arcsec/px."""
+    """Mean pixel scale at the image centre, arcsec/px (NaN from a quaternion, which has no scale)."""
 
 
 def prior_attitude_from_wcs(header: Any, source: str = "FITS header") -> PriorAttitude:
@@ -309,6 +336,30 @@ def prior_attitude_from_wcs(header: Any, source: str = "FITS header") -> PriorAt
     scale = math.degrees(math.acos(min(1.0, float(left @ centre)))) * 3600.0
     q = tuple(float(c) for c in matrix_to_quaternion(matrix))
     return PriorAttitude(matrix, q, ra, dec, roll, scale)  # type: ignore[arg-type]
+
+
+def prior_attitude_from_quaternion(q_wxyz: Any, flipped_rows: bool = True, flipped_columns: bool = False,
+                                   source: str = "FITS header") -> PriorAttitude:
+    """Attitude of an opnav-oriented image from the header quaternion SPCQA, SPCQX-Z (module docstring).
+
+    ``q_wxyz``: the four SPCQ* values as written (:attr:`LorriMetadata.header_quaternion_j2000_to_lorri_wxyz`);
+    ``flipped_rows``/``flipped_columns``: what :func:`to_opnav_orientation` did. Only the LORRI layout
+    (rows reversed, columns kept) was checked against real headers; any other is refused, as is a
+    missing (NaN), non-finite or non-unit quaternion (InputError naming ``source``).
+    """
+    from opnav.starid.prior import prior_from_quaternion
+
+    if not (flipped_rows and not flipped_columns):
+        raise InputError(f"{source}: the NH_LORRI → camera alignment is known only for LINE_DISPLAY_DIRECTION UP, "
+                         "SAMPLE_DISPLAY_DIRECTION RIGHT (rows reversed, columns kept); use the WCS prior")
+    q = np.asarray(q_wxyz, dtype=float)
+    if q.shape == (4,) and np.all(np.isnan(q)):
+        raise InputError(f"{source}: no header quaternion (SPCQA, SPCQX, SPCQY, SPCQZ missing)")
+    matrix = prior_from_quaternion(q, HEADER_QUATERNION_ORDER, HEADER_QUATERNION_DIRECTION, NH_LORRI_TO_CAMERA,
+                                   source=f"{source}: SPCQA-SPCQZ")
+    ra, dec, roll = radec_roll_from_attitude(matrix)
+    quaternion = tuple(float(c) for c in matrix_to_quaternion(matrix))
+    return PriorAttitude(matrix, quaternion, ra, dec, roll, math.nan)  # type: ignore[arg-type]
 
 
 def wcs_cards(header: Any) -> list[str]:

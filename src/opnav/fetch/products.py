@@ -171,8 +171,13 @@ def make_image(fits_path: str | Path, label_path: str | Path, image_id: str, fit
 
     The FITS primary HDU holds float32 pixels with row 0 at the top and the
     original header with the WCS re-oriented (:func:`opnav.fetch.lorri.to_opnav_orientation`).
-    The JSON holds :class:`~opnav.fetch.lorri.LorriMetadata` plus the WCS prior
-    attitude (ICRF → camera uvw, scalar-first quaternion, boresight RA/Dec/roll).
+    The JSON holds :class:`~opnav.fetch.lorri.LorriMetadata` (with the raw SPCQ*
+    quaternion, ``header_quaternion_j2000_to_lorri_wxyz``) plus the WCS prior
+    attitude (``prior_attitude``: ICRF → camera uvw, scalar-first quaternion,
+    boresight RA/Dec/roll) and beside it the prior from the header quaternion
+    (``prior_attitude_quaternion``: the same fields, the conventions used and its
+    difference from the WCS prior in arcsec; null when the header has no usable
+    quaternion).
     """
     from astropy.io import fits
 
@@ -190,6 +195,7 @@ def make_image(fits_path: str | Path, label_path: str | Path, image_id: str, fit
     oriented = lorri.to_opnav_orientation(data, header, label.line_display_direction,
                                           label.sample_display_direction)
     prior = lorri.prior_attitude_from_wcs(oriented.header, str(fits_path))
+    quaternion_prior = _quaternion_prior_record(metadata, oriented, prior, str(fits_path))
     out_header = oriented.header
     for key in ("SIMPLE", "BITPIX", "NAXIS", "NAXIS1", "NAXIS2", "EXTEND", "BSCALE", "BZERO", "BLANK"):
         out_header.remove(key, ignore_missing=True, remove_all=True)
@@ -205,13 +211,45 @@ def make_image(fits_path: str | Path, label_path: str | Path, image_id: str, fit
               "prior_attitude": {"source": "header WCS (a prior, not truth)", "q_w": prior.q_wxyz[0],
                                  "q_x": prior.q_wxyz[1], "q_y": prior.q_wxyz[2], "q_z": prior.q_wxyz[3],
                                  "ra_deg": prior.ra_deg, "dec_deg": prior.dec_deg, "roll_deg": prior.roll_deg,
-                                 "pixel_scale_arcsec": prior.pixel_scale_arcsec}}
+                                 "pixel_scale_arcsec": prior.pixel_scale_arcsec},
+              "prior_attitude_quaternion": quaternion_prior}
     Path(metadata_out).write_text(json.dumps(record, indent=2, sort_keys=True) + "\n")
     write_sidecar(fits_out, {"source": str(fits_path), "query": {"derived_from": [str(fits_path), str(label_path)],
                                                                  "step": "opnav.fetch.products.make_image"}})
     log.info("%s: %s -> %s (%dx%d, binning %d, mid-exposure %s)", image_id, label.product_id, fits_out,
              metadata.width_px, metadata.height_px, metadata.binning, metadata.epoch_utc)
     return record
+
+
+QUATERNION_WCS_WARN_ARCSEC = 60.0
+"""Header quaternion and WCS priors further apart than this (arcsec; ~15 binned pixels) are logged as a warning:
+on a consistent header they differ by about one pixel (the WCS's reference pixel)."""
+
+
+def _quaternion_prior_record(metadata: lorri.LorriMetadata, oriented: lorri.Oriented, wcs_prior: lorri.PriorAttitude,
+                             source: str) -> dict[str, Any] | None:
+    """The ``prior_attitude_quaternion`` block of the metadata JSON, or None (logged) without a usable SPCQ*."""
+    from opnav.starid.prior import prior_difference_arcsec
+
+    try:
+        prior = lorri.prior_attitude_from_quaternion(metadata.header_quaternion_j2000_to_lorri_wxyz,
+                                                     oriented.flipped_rows, oriented.flipped_columns, source)
+    except InputError as error:
+        log.warning("%s: no quaternion prior: %s", source, error)
+        return None
+    total, boresight, roll = prior_difference_arcsec(prior.matrix, wcs_prior.matrix)
+    level = logging.WARNING if total > QUATERNION_WCS_WARN_ARCSEC else logging.INFO
+    log.log(level, "%s: header quaternion vs WCS prior: %.2f arcsec (boresight %.2f, roll %.2f)%s", source, total,
+            boresight, roll, "; they disagree, check the header" if level == logging.WARNING else "")
+    return {"source": "header SPCQ* quaternion (a prior, not truth)",
+            "header_quaternion": list(metadata.header_quaternion_j2000_to_lorri_wxyz),
+            "quaternion_order": lorri.HEADER_QUATERNION_ORDER,
+            "quaternion_direction": lorri.HEADER_QUATERNION_DIRECTION,
+            "instrument_frame": "NH_LORRI",
+            "instrument_to_camera": [list(row) for row in lorri.NH_LORRI_TO_CAMERA],
+            "q_w": prior.q_wxyz[0], "q_x": prior.q_wxyz[1], "q_y": prior.q_wxyz[2], "q_z": prior.q_wxyz[3],
+            "ra_deg": prior.ra_deg, "dec_deg": prior.dec_deg, "roll_deg": prior.roll_deg,
+            "minus_wcs_prior_arcsec": {"total": total, "boresight": boresight, "roll": roll}}
 
 
 def image_outputs(imageset: str, image_id: str) -> dict[str, str]:
@@ -237,16 +275,39 @@ HEADER_PRIOR_ROLL_SIGMA_DEG = 2.0
 """1-σ roll error assumed for a LORRI header prior, degrees."""
 
 
+HEADER_PRIOR_FORMS = ("wcs", "quaternion")
+"""Header pointings :func:`header_attitude_prior` can give: the WCS (default) or the SPCQ* quaternion."""
+
+
 def header_attitude_prior(metadata_path: str | Path, sigma_deg: float = HEADER_PRIOR_SIGMA_DEG,
-                          roll_sigma_deg: float = HEADER_PRIOR_ROLL_SIGMA_DEG) -> dict[str, float]:
+                          roll_sigma_deg: float = HEADER_PRIOR_ROLL_SIGMA_DEG, form: str = "wcs") -> dict[str, Any]:
     """The ``attitude_prior`` block (docs/imagesets.md) of a fetched frame, from its metadata JSON.
 
+    ``form="wcs"`` (default): ``{ra_deg, dec_deg, roll_deg}`` of the header WCS prior.
+    ``form="quaternion"``: ``{quaternion, quaternion_order, quaternion_direction, instrument_to_camera}`` of
+    the header's SPCQ* quaternion with the NH_LORRI → uvw alignment (:mod:`opnav.fetch.lorri`); it needs the
+    LORRI layout (rows reversed, columns kept). On the real header checked the two agree to one binned pixel
+    (5.8″, the WCS's reference pixel is one pixel off the image centre), so the WCS stays the default.
     The header pointing is a prior for star ID in tracking mode, never the attitude itself.
     """
+    if form not in HEADER_PRIOR_FORMS:
+        raise InputError(f"header attitude prior form must be one of {list(HEADER_PRIOR_FORMS)}, got {form!r}")
     try:
         record = json.loads(Path(metadata_path).read_text())
-        prior = record["prior_attitude"]
-        return {"ra_deg": float(prior["ra_deg"]), "dec_deg": float(prior["dec_deg"]),
-                "roll_deg": float(prior["roll_deg"]), "sigma_deg": sigma_deg, "roll_sigma_deg": roll_sigma_deg}
+        if form == "wcs":
+            prior = record["prior_attitude"]
+            return {"ra_deg": float(prior["ra_deg"]), "dec_deg": float(prior["dec_deg"]),
+                    "roll_deg": float(prior["roll_deg"]), "sigma_deg": sigma_deg, "roll_sigma_deg": roll_sigma_deg}
+        raw = record["header_quaternion_j2000_to_lorri_wxyz"]
+        if raw is None or any(c is None for c in raw):
+            raise ValueError("the header has no SPCQA-SPCQZ quaternion")
+        quaternion = [float(c) for c in raw]
+        if not (record.get("flipped_rows") is True and record.get("flipped_columns") is False):
+            raise ValueError("the NH_LORRI alignment is known only for rows reversed, columns kept; use form='wcs'")
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise InputError(f"{metadata_path}: no usable header attitude prior: {error}") from None
+    lorri.prior_attitude_from_quaternion(quaternion, True, False, str(metadata_path))  # refuses a bad quaternion now
+    return {"quaternion": quaternion, "quaternion_order": lorri.HEADER_QUATERNION_ORDER,
+            "quaternion_direction": lorri.HEADER_QUATERNION_DIRECTION,
+            "instrument_to_camera": [list(row) for row in lorri.NH_LORRI_TO_CAMERA],
+            "sigma_deg": sigma_deg, "roll_sigma_deg": roll_sigma_deg}

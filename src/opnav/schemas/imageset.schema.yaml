@@ -10,14 +10,45 @@ required: [name, source, camera, images, targets, ephemeris, star_catalog]
 $defs:
   attitude_prior:
     type: object
+    description: >
+      A-priori attitude (ICRF -> camera uvw) for tracking star ID (docs/starid.md): either boresight
+      ra_deg, dec_deg, roll_deg, or a quaternion with its conventions stated (quaternion_order,
+      quaternion_direction, optional instrument_to_camera). Exactly one of the two forms.
     additionalProperties: false
-    required: [ra_deg, dec_deg, roll_deg]
     properties:
       ra_deg: {type: number}
       dec_deg: {type: number, minimum: -90, maximum: 90}
       roll_deg: {type: number}
+      quaternion: {type: array, items: {type: number}, minItems: 4, maxItems: 4,
+                   description: "attitude quaternion, 4 numbers in quaternion_order"}
+      quaternion_order: {type: string, enum: [scalar_first, scalar_last]}
+      quaternion_direction:
+        type: string
+        enum: [icrf_to_instrument, instrument_to_icrf]
+        description: >
+          what the quaternion's rotation matrix (SPICE q2m, opnav.attitude.quaternion_to_matrix) transforms:
+          icrf_to_instrument for a SPICE C-kernel / opnav attitude quaternion; instrument_to_icrf for one that
+          rotates the ICRF axes onto the instrument's (e.g. New Horizons SPCQ*)
+      instrument_to_camera:
+        type: array
+        description: "3x3 rotation (rows) from the quaternion's instrument frame into opnav uvw (default identity)"
+        minItems: 3
+        maxItems: 3
+        items: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
       sigma_deg: {type: number, exclusiveMinimum: 0, description: "1-sigma pointing error per axis, deg (default 0.1)"}
       roll_sigma_deg: {type: number, exclusiveMinimum: 0, description: "1-sigma roll error, deg (default max(3 sigma, 1))"}
+    dependentRequired:
+      ra_deg: [dec_deg, roll_deg]
+      dec_deg: [ra_deg, roll_deg]
+      roll_deg: [ra_deg, dec_deg]
+      quaternion: [quaternion_order, quaternion_direction]
+      quaternion_order: [quaternion]
+      quaternion_direction: [quaternion]
+      instrument_to_camera: [quaternion]
+    anyOf:
+      - required: [ra_deg]
+      - required: [quaternion]
+    not: {required: [ra_deg, quaternion]}
   frame: {type: string, enum: [ICRF, ECLIPJ2000]}
   vector_km:
     type: array
@@ -361,6 +392,7 @@ properties:
       binning: {type: integer, enum: [1, 4], default: 4, description: "wanted LORRI binning (4: 256 x 256 px, 1: 1024 x 1024 px), checked on each candidate's label"}
       apids: {type: array, items: {type: string, pattern: "^0x[0-9a-fA-F]{3}$"}, description: "only products with these TELEMETRY_APPLICATION_IDs (default: all)"}
       max_candidates: {type: integer, minimum: 1, default: 4, description: "candidate labels fetched per image when looking for the wanted binning"}
+      header_prior: {type: string, enum: [wcs, quaternion], default: wcs, description: "star-ID prior of each fetched frame: its header WCS or its SPCQ* quaternion with the NH_LORRI alignment (docs/starid.md)"}
   images:
     type: array
     minItems: 1

@@ -8,15 +8,20 @@ accepted only when the chance that the matched stars line up by accident is
 below a stated threshold (opnav.starid.verify); otherwise it raises
 :class:`opnav.errors.NoSolutionError`.
 
+:func:`identify_centroids` is the same solve for centroids given as arrays.
+
 Modules: ``database`` (4-star pattern hash, Tetra-style), ``lost_in_space``,
 ``tracking``, ``verify`` (projection, matching, chance probability),
-``options`` (:class:`StarIdOptions`).
+``kernels`` (the compiled search and verification loops), ``prior`` (a-priori
+attitudes from a WCS or a quaternion), ``options`` (:class:`StarIdOptions`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,6 +38,7 @@ from opnav.errors import InputError, NoSolutionError
 from opnav.frames import unit_to_radec_deg
 from opnav.starid.database import (DatabaseMismatchError, DatabaseOptions, PatternDatabase,
                                    load_or_build_database)
+from opnav.starid.kernels import usable_centroids
 from opnav.starid.lost_in_space import solve_lost_in_space
 from opnav.starid.options import MODES, StarIdOptions
 from opnav.starid.tracking import solve_tracking
@@ -41,9 +47,9 @@ from opnav.tables import conform
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Attitude", "StarIdOptions", "identify_stars", "attitude_table", "no_solution_attitude_table",
-           "attitude_from_table", "prepare_detections", "database_for_camera", "default_mag_limit",
-           "DatabaseMismatchError", "PatternDatabase"]
+__all__ = ["Attitude", "StarIdOptions", "StarMatch", "identify_stars", "identify_centroids", "prepare_centroids",
+           "attitude_table", "no_solution_attitude_table", "attitude_from_table", "prepare_detections",
+           "database_for_camera", "default_mag_limit", "DatabaseMismatchError", "PatternDatabase"]
 
 STARS_PER_FIELD_TARGET = 25.0
 """Default magnitude limit: the catalog depth giving about this many stars per field on average."""
@@ -142,44 +148,58 @@ _DETECTION_COLUMNS = ("x_px", "y_px", "sigma_x_px", "sigma_y_px", "flux", "det_i
 
 
 def prepare_detections(detections: pd.DataFrame, camera: PinholeCamera, options: StarIdOptions) -> Detections:
-    """Usable detections, brightest first: finite centroids inside the image, not extended (if so chosen)."""
+    """Usable detections of a ``detections`` table, brightest first (:func:`prepare_centroids`)."""
     if not isinstance(detections, pd.DataFrame):
         raise InputError(f"detections must be a DataFrame, got {type(detections).__name__}")
-    names = list(detections.columns)
-    if len(names) <= 8 and len(set(names)) == len(names):
-        columns = dict(detections.items())  # a few columns: all at once is cheaper than looking each up
-    else:
-        present = set(names)
-        columns = {c: detections[c] for c in _DETECTION_COLUMNS if c in present}  # each column used, once
-    missing = [c for c in ("x_px", "y_px") if c not in columns]
+    present = set(detections.columns)
+    missing = [c for c in ("x_px", "y_px") if c not in present]
     if missing:
         raise InputError(f"detections lack column(s) {missing}")
-    x, y = _numeric(columns["x_px"]), _numeric(columns["y_px"])
-    usable = np.isfinite(x) & np.isfinite(y)
-    if (~usable).any():
-        log.warning("%d detection(s) with NaN or infinite centroids ignored", int((~usable).sum()))
-    usable &= camera.in_frame(np.where(usable, x, -1.0), np.where(usable, y, -1.0))
-    if options.exclude_extended and "extended" in columns:
-        usable &= ~columns["extended"].fillna(False).astype(bool).to_numpy()
-    sigma = np.full(len(x), options.centroid_sigma_px)
+    columns = {c: detections[c] for c in _DETECTION_COLUMNS if c in present}  # each column used, once
+    sigma = None
     if "sigma_x_px" in columns and "sigma_y_px" in columns:
-        given = 0.5 * (_numeric(columns["sigma_x_px"]) + _numeric(columns["sigma_y_px"]))
-        sigma = np.where(np.isfinite(given) & (given > 0), given, sigma)
-    brightness = (_numeric(columns["flux"])
-                  if "flux" in columns else -np.arange(len(x), dtype=float))
-    brightness = np.where(np.isfinite(brightness), brightness, -np.inf)
-    rows = np.flatnonzero(usable)
-    rows = rows[np.argsort(-brightness[rows], kind="stable")]
-    det_id = (columns["det_id"].to_numpy()[rows].astype(np.int64) if "det_id" in columns
-              else rows.astype(np.int64))
+        sigma = 0.5 * (_numeric(columns["sigma_x_px"]) + _numeric(columns["sigma_y_px"]))
+    extended = columns["extended"].fillna(False).to_numpy(dtype=bool) if "extended" in columns else None
+    det_id = columns["det_id"].to_numpy() if "det_id" in columns else None
+    return prepare_centroids(_numeric(columns["x_px"]), _numeric(columns["y_px"]), camera, options, sigma_px=sigma,
+                             brightness=_numeric(columns["flux"]) if "flux" in columns else None,
+                             extended=extended, det_id=det_id)
+
+
+def prepare_centroids(x_px: NDArray, y_px: NDArray, camera: PinholeCamera, options: StarIdOptions,
+                      sigma_px: NDArray | None = None, brightness: NDArray | None = None,
+                      extended: NDArray | None = None, det_id: NDArray | None = None) -> Detections:
+    """Usable centroids, brightest first: finite, inside the image, not extended (if so chosen).
+
+    ``x_px, y_px`` (N,) pixel centroids (x right, y down, origin at the upper-left corner, pixel
+    centres at +0.5); ``sigma_px`` (N,) their 1-σ error per axis (``options.centroid_sigma_px`` where
+    missing or not positive); ``brightness`` (N,) any measure growing with brightness (the input order
+    where missing: first brightest); ``extended`` (N,) flags of planet and moon disks; ``det_id`` (N,)
+    the ids reported back (the positions where missing).
+    """
+    x, y = np.ascontiguousarray(x_px, dtype=float).ravel(), np.ascontiguousarray(y_px, dtype=float).ravel()
+    n = len(x)
+    for name, value in (("y_px", y), ("sigma_px", sigma_px), ("brightness", brightness), ("extended", extended),
+                        ("det_id", det_id)):
+        if value is not None and np.shape(value) != (n,):
+            raise InputError(f"centroids: {name} has shape {np.shape(value)}, x_px has ({n},)")
+    excluded = (np.ascontiguousarray(extended, dtype=bool) if options.exclude_extended and extended is not None
+                else np.zeros(n, dtype=bool))
+    level = (np.ascontiguousarray(brightness, dtype=float) if brightness is not None
+             else -np.arange(n, dtype=float))  # none given: the input order, first brightest
+    sigma = (np.ascontiguousarray(sigma_px, dtype=float) if sigma_px is not None
+             else np.full(n, options.centroid_sigma_px))
+    rows, x, y, sigma_px_total, sigma_rad, n_bad = usable_centroids(
+        x, y, sigma, level, excluded, float(camera.width_px), float(camera.height_px), options.centroid_sigma_px,
+        options.centroid_sigma_floor_px, camera.pixel_scale_rad, math.radians(options.catalog_sigma_arcsec / 3600.0))
+    if n_bad:
+        log.warning("%d detection(s) with NaN or infinite centroids ignored", n_bad)
+    ids = np.asarray(det_id)[rows].astype(np.int64) if det_id is not None else rows
     try:
-        vectors = camera.pixel_to_uvw(x[rows], y[rows])
+        vectors = camera.pixel_to_uvw(x, y)
     except CameraModelError as error:
         raise InputError(f"detections: {error}") from None
-    sigma_px = np.hypot(sigma[rows], options.centroid_sigma_floor_px)
-    catalog_sigma = np.radians(options.catalog_sigma_arcsec / 3600.0)
-    sigma_rad = np.hypot(sigma_px * camera.pixel_scale_rad, catalog_sigma)
-    return Detections(rows, det_id, x[rows], y[rows], sigma_px, vectors, sigma_rad)
+    return Detections(rows, ids, x, y, sigma_px_total, vectors, sigma_rad)
 
 
 def default_mag_limit(catalog: StarCatalog, camera: PinholeCamera) -> float:
@@ -209,18 +229,76 @@ def database_for_camera(catalog: StarCatalog, camera: PinholeCamera, mag_limit: 
 
 
 # ----------------------------------------------------------------------- main
+_OPTION_NAMES = frozenset(f.name for f in dataclasses.fields(StarIdOptions))
+
+
+@functools.lru_cache(maxsize=256)
+def _replaced(base: StarIdOptions, items: tuple[tuple[str, Any], ...]) -> StarIdOptions:
+    """``base`` with the fields ``items`` replaced, memoized (the options are immutable; the workflow and the
+    benchmarks ask for the same ones for every image)."""
+    return dataclasses.replace(base, **dict(items))
 def _resolve_options(options: dict[str, Any]) -> tuple[StarIdOptions, dict[str, Any]]:
     objects = {k: options.pop(k) for k in ("database", "prior_matrix", "star_catalog") if k in options}
     base = options.pop("options", None) or StarIdOptions()
-    names = {f.name for f in dataclasses.fields(StarIdOptions)}
-    unknown = set(options) - names
+    unknown = set(options) - _OPTION_NAMES
     if unknown:
-        raise InputError(f"unknown star-ID option(s) {sorted(unknown)}; known: {sorted(names)} "
+        raise InputError(f"unknown star-ID option(s) {sorted(unknown)}; known: {sorted(_OPTION_NAMES)} "
                          "and database, prior_matrix, star_catalog")
-    resolved = dataclasses.replace(base, **options)
+    try:
+        resolved = _replaced(base, tuple(sorted(options.items()))) if options else base
+    except TypeError:  # an unhashable value (a list for a tuple field): no memo
+        resolved = dataclasses.replace(base, **options)
     if resolved.mode not in MODES:
         raise InputError(f"star-ID mode must be one of {MODES}, got {resolved.mode!r}")
     return resolved, objects
+
+
+@dataclass(frozen=True, eq=False)
+class StarMatch:
+    """The identified stars of one image (one entry per star, in the fit's order) and the attitude."""
+
+    attitude: Attitude
+    detection_row: NDArray[np.int64]
+    """Position of each star's detection in the caller's input (table row or array index)."""
+    det_id: NDArray[np.int64]
+    """The detection ids (``det_id`` column or ids given; the positions otherwise)."""
+    x_px: NDArray[np.float64]
+    y_px: NDArray[np.float64]
+    catalog: StarCatalog
+    """The catalog the stars were identified in (to the magnitude limit used)."""
+    catalog_index: NDArray[np.int64]
+    """Position of each star in ``catalog``."""
+    directions_icrf: NDArray[np.float64]
+    """(n, 3) ICRF unit vectors of the stars at the image epoch."""
+    residual_arcsec: NDArray[np.float64]
+    """Angle between each detection's direction and its star's with the solved attitude, arcsec."""
+
+    def stars_table(self) -> pd.DataFrame:
+        """The ``stars`` table (opnav.tables, with its dtypes) plus ``x_px, y_px``."""
+        n = len(self.detection_row)
+        ra, dec = unit_to_radec_deg(self.directions_icrf)
+        # both text columns in one conversion to pandas' string dtype (what the DataFrame would infer)
+        text = pd.array(np.concatenate([np.full(n, self.catalog.name, dtype=object),
+                                        self.catalog.star_id[self.catalog_index].astype(object)]), dtype="str")
+        return pd.DataFrame({
+            "det_id": self.det_id, "catalog": text[:n], "star_id": text[n:],
+            "ra_deg": ra.astype(float), "dec_deg": dec.astype(float),
+            "mag": self.catalog.mag[self.catalog_index].astype(float), "residual_arcsec": self.residual_arcsec,
+            "x_px": self.x_px, "y_px": self.y_px}, copy=False)
+
+
+def identify_centroids(x_px: NDArray, y_px: NDArray, camera: PinholeCamera, sigma_px: NDArray | None = None,
+                       brightness: NDArray | None = None, **options: Any) -> StarMatch:
+    """Identify the stars among centroids given as arrays and solve the attitude (ICRF → camera).
+
+    The array form of :func:`identify_stars` (same ``options``, same errors): ``x_px, y_px`` (N,)
+    pixel centroids (x right, y down, origin at the upper-left corner, pixel centres at +0.5),
+    ``sigma_px`` (N,) their 1-σ error per axis, ``brightness`` (N,) flux or any measure growing with
+    it (without it the input order is taken as brightest first). Returns the :class:`StarMatch`.
+    """
+    opts, objects = _resolve_options(dict(options))
+    prepared = prepare_centroids(x_px, y_px, camera, opts, sigma_px=sigma_px, brightness=brightness)
+    return _identify(prepared, camera, opts, objects)
 
 
 def identify_stars(detections: pd.DataFrame, camera: PinholeCamera, **options: Any) -> tuple[pd.DataFrame, Attitude]:
@@ -236,7 +314,11 @@ def identify_stars(detections: pd.DataFrame, camera: PinholeCamera, **options: A
     database built for another field of view) and :class:`NoSolutionError` when no solution verifies.
     """
     opts, objects = _resolve_options(dict(options))
-    prepared = prepare_detections(detections, camera, opts)
+    match = _identify(prepare_detections(detections, camera, opts), camera, opts, objects)
+    return match.stars_table(), match.attitude
+
+
+def _identify(prepared: Detections, camera: PinholeCamera, opts: StarIdOptions, objects: dict[str, Any]) -> StarMatch:
     if len(prepared) < opts.min_stars:
         raise NoSolutionError(f"only {len(prepared)} usable detection(s); star identification needs at least "
                               f"{opts.min_stars}")
@@ -249,7 +331,7 @@ def identify_stars(detections: pd.DataFrame, camera: PinholeCamera, **options: A
     else:
         epoch = epoch_to_jyear(opts.epoch_utc)
     mag_limit = opts.mag_limit if opts.mag_limit is not None else default_mag_limit(catalog, camera)
-    if not np.isfinite(mag_limit) or np.all(catalog.mag <= mag_limit):
+    if not np.isfinite(mag_limit) or catalog.faintest_mag <= mag_limit:
         verification_catalog = catalog  # keeps its KD-tree across calls
     else:
         verification_catalog = catalog.brighter_than(mag_limit)
@@ -270,23 +352,9 @@ def identify_stars(detections: pd.DataFrame, camera: PinholeCamera, **options: A
         if database.options.mag_limit != mag_limit and opts.mag_limit is not None:
             log.info("verification to mag %.2f with a database built to %.2f", mag_limit, database.options.mag_limit)
         result = solve_lost_in_space(prepared, camera, database, verification_catalog, epoch, opts)
-    return _outputs(result, prepared, verification_catalog, epoch, f"{mode}+{opts.wahba_method}")
-
-
-def _outputs(result: Verification, prepared: Detections, catalog: StarCatalog, epoch: float,
-             method: str) -> tuple[pd.DataFrame, Attitude]:
     fit = result.fit
-    ra, dec = unit_to_radec_deg(result.star_directions_icrf)
-    n = len(result.det_index)
-    # both text columns in one conversion to pandas' string dtype (what the DataFrame would infer)
-    text = pd.array(np.concatenate([np.full(n, catalog.name, dtype=object),
-                                    catalog.star_id[result.catalog_index].astype(str).astype(object)]), dtype="str")
-    stars = pd.DataFrame({  # the stars schema of opnav.tables, with its dtypes, plus x_px, y_px
-        "det_id": prepared.det_id[result.det_index].astype(np.int64),
-        "catalog": text[:n], "star_id": text[n:],
-        "ra_deg": ra.astype(float), "dec_deg": dec.astype(float),
-        "mag": catalog.mag[result.catalog_index].astype(float), "residual_arcsec": fit.residuals_arcsec.astype(float),
-        "x_px": prepared.x_px[result.det_index], "y_px": prepared.y_px[result.det_index],
-    }, copy=False)
-    attitude = Attitude.from_matrix(fit.matrix, fit.covariance_rad2, fit.n_stars, method, result.chance_probability)
-    return stars, attitude
+    attitude = Attitude.from_matrix(fit.matrix, fit.covariance_rad2, fit.n_stars, f"{mode}+{opts.wahba_method}",
+                                    result.chance_probability)
+    rows = result.det_index
+    return StarMatch(attitude, prepared.row[rows], prepared.det_id[rows], prepared.x_px[rows], prepared.y_px[rows],
+                     verification_catalog, result.catalog_index, result.star_directions_icrf, fit.residuals_arcsec)

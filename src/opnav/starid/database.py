@@ -6,8 +6,12 @@ and G. Lohmann's tetra3, ESA): every set of four catalog stars whose six
 pairwise angular separations are all below the *pattern span* D is a
 pattern. Its six edges are sorted; the five smaller ones divided by the
 largest, ``(e₁/e₆ … e₅/e₆)``, are invariant to rotation and to the plate
-scale and are quantized into ``ratio_bins`` bins each to give an integer key.
-The keys are kept sorted, so a lookup is a binary search. Each pattern stores
+scale and are quantized into ``ratio_bins`` bins each. The five bins are
+non-decreasing (the ratios are sorted), so the key is the rank of that
+multiset in the combinatorial number system: keys are dense in
+[0, C(ratio_bins + 4, 5)) (3.16 M for 50 bins), and a table of the first
+pattern of every key (patterns are sorted by key) makes a lookup one direct
+read per hash bin, with no search through the millions of keys. Each pattern stores
 its four stars in a canonical order (by distance from the pattern's centroid)
 so that a match gives the star-to-star correspondence, its exact ratios (to
 test the tolerance after the coarse key) and its largest edge in radians
@@ -25,8 +29,9 @@ A database serves cameras whose narrow-side field of view lies in
 every pattern fits in every such image at any roll. It is built on first use
 and cached under ``resources/starid/`` as ``.npz`` (no pickle), keyed by the
 catalog (name and source file size/time), the field-of-view range, the
-magnitude limit and the build options. A lookup also returns the expected
-number of chance hits (from the local density of the hash bins), which the
+magnitude limit and the build options. The search (opnav.starid.kernels) also
+counts the expected number of chance hits of each lookup (from the local
+density of the hash bins and the distribution of pattern sizes), which the
 verification (``opnav.starid.verify``) uses for the chance of a spurious match.
 """
 
@@ -40,6 +45,7 @@ import logging
 import time
 from dataclasses import asdict, dataclass
 from itertools import combinations
+from math import comb
 from pathlib import Path
 from typing import NamedTuple
 
@@ -52,7 +58,7 @@ from opnav.errors import InputError
 
 log = logging.getLogger(__name__)
 
-DATABASE_FORMAT_VERSION = 2
+DATABASE_FORMAT_VERSION = 3
 DEFAULT_DB_DIR = Path("resources/starid")
 
 
@@ -92,25 +98,52 @@ class DatabaseOptions:
     sparse fields (a handful of stars per image) every star takes part in patterns."""
 
 
-_CORNERS = np.array(list(np.ndindex(*(2,) * 5)), dtype=bool)
-_CORNERS.setflags(write=False)
-_CORNERS_INT = _CORNERS.astype(np.int64)
-_CORNERS_INT.setflags(write=False)
-_EDGE_FROM, _EDGE_TO = np.array([0, 0, 0, 1, 1, 2]), np.array([1, 2, 3, 2, 3, 3])
-"""The six edges of a 4-star pattern, as pairs of positions."""
-_EDGE_FROM.setflags(write=False)
-_EDGE_TO.setflags(write=False)
+EDGE_FROM, EDGE_TO = np.array([0, 0, 0, 1, 1, 2]), np.array([1, 2, 3, 2, 3, 3])
+"""The six edges of a 4-star pattern, as pairs of positions (the compiled search uses the same order)."""
+EDGE_FROM.setflags(write=False)
+EDGE_TO.setflags(write=False)
+LOG_EDGE_CDF_POINTS = 2049
+"""Resolution of the tabulated distribution of pattern sizes used for the expected chance hits."""
 
 
-class LookupResult(NamedTuple):
-    """Hits of a pattern lookup."""
+@functools.lru_cache(maxsize=8)
+def _rank_terms(ratio_bins: int) -> NDArray[np.int64]:
+    """(5, ratio_bins) table: term i of the rank of bin b at position i is C(b + i, i + 1) (read-only)."""
+    terms = np.array([[comb(b + i, i + 1) for b in range(ratio_bins)] for i in range(5)], dtype=np.int64)
+    terms.setflags(write=False)
+    return terms
 
-    query_row: NDArray[np.int64]
-    """Query pattern of each hit."""
-    pattern_index: NDArray[np.int64]
-    """Database pattern of each hit."""
-    expected_chance: NDArray[np.float64]
-    """Per query, the expected number of database patterns it would hit by chance (local density × tolerance box)."""
+
+def ratio_keys(bins: NDArray[np.int64], ratio_bins: int) -> NDArray[np.int64]:
+    """Hash keys of quantized sorted ratios ``bins`` (..., 5), each non-decreasing in [0, ratio_bins).
+
+    The key is the rank of the multiset in the combinatorial number system: with
+    cᵢ = bᵢ + i strictly increasing, key = Σᵢ C(cᵢ, i + 1) (Knuth, TAOCP 4A, §7.2.1.3),
+    a bijection onto [0, C(ratio_bins + 4, 5)). Callers pass non-decreasing bins only.
+    """
+    return _rank_terms(ratio_bins)[np.arange(5), bins].sum(axis=-1)
+
+
+def key_count(ratio_bins: int) -> int:
+    """Number of distinct keys, C(ratio_bins + 4, 5)."""
+    return comb(ratio_bins + 4, 5)
+
+
+class SearchTables(NamedTuple):
+    """The arrays the compiled search (opnav.starid.kernels.search_patterns) reads."""
+
+    key_start: NDArray[np.int64]
+    """First pattern of every key, and the end: the patterns of key k are rows key_start[k]:key_start[k + 1]."""
+    rank_terms: NDArray[np.int64]
+    """(5, ratio_bins) key terms (:func:`ratio_keys`)."""
+    log_edges: NDArray[np.float32]
+    """(M,) ln of each pattern's largest edge (radians)."""
+    cdf_start: float
+    """First point of the uniform grid of ln(largest edge) on which ``cdf`` is tabulated."""
+    cdf_step: float
+    """Step of that grid."""
+    cdf: NDArray[np.float64]
+    """Fraction of patterns with ln(largest edge) at or below each grid point."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,81 +194,22 @@ class PatternDatabase:
                 f"the pattern database was built from catalog {self.catalog_name!r} ({self.catalog_key}), "
                 f"not from {catalog.name!r} ({catalog_key(catalog)})")
 
-    # ------------------------------------------------------------------ keys
-    def key_of(self, bins: NDArray[np.int64]) -> NDArray[np.int64]:
-        """Integer key of quantized ratios ``bins`` (..., 5)."""
-        weights = self.options.ratio_bins ** np.arange(5, dtype=np.int64)
-        return (bins.astype(np.int64) * weights).sum(axis=-1)
-
+    # ------------------------------------------------------------------ search
     @functools.cached_property
-    def _key_weights(self) -> NDArray[np.int64]:
-        return self.options.ratio_bins ** np.arange(5, dtype=np.int64)
-
-    @functools.cached_property
-    def _sorted_log_edges(self) -> NDArray[np.float64]:
-        return np.sort(np.log(self.largest_edge_rad.astype(float)))
-
-    @functools.cached_property
-    def _key_table(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """Distinct hash keys (sorted) and the first pattern of each (plus the end): one binary search per key."""
-        if not len(self.keys):
-            return np.zeros(0, np.int64), np.zeros(1, np.int64)
-        first = np.flatnonzero(np.r_[True, self.keys[1:] != self.keys[:-1]])
-        return np.ascontiguousarray(self.keys[first]), np.r_[first, len(self.keys)].astype(np.int64)
-
-    @functools.cached_property
-    def _log_edges(self) -> NDArray[np.float32]:
-        """ln of each pattern's largest edge (radians), as the lookup's scale test uses it."""
-        return np.log(self.largest_edge_rad)
-
-    def lookup(self, ratios: NDArray[np.float64], tolerance: NDArray[np.float64],
-               log_edge: NDArray[np.float64], log_edge_tolerance: NDArray[np.float64]) -> LookupResult:
-        """Database patterns within ±``tolerance`` of each row of ``ratios`` (Q, 5) and of its scale.
-
-        ``log_edge`` (Q,): ln of each query's largest edge (radians), ``log_edge_tolerance`` its ±
-        tolerance. Tolerances are capped at half a bin so each ratio spans at most two bins (32 keys).
-        Returns the hits and the expected number of chance hits (see :class:`LookupResult`).
-        """
-        nb = self.options.ratio_bins
-        tol = np.minimum(tolerance, 0.5 / nb)
-        lo, hi = np.clip(np.floor(np.stack((ratios - tol, ratios + tol)) * nb), 0, nb - 1).astype(np.int64)
-        # key of every corner of the bin box: lo key + the steps of the dimensions taking "hi"; a corner
-        # taking "hi" in a dimension where hi == lo repeats another corner: skip it
-        keys = (lo @ self._key_weights)[:, None] + ((hi - lo) * self._key_weights) @ _CORNERS_INT.T  # (Q, 32)
-        unique = ((hi == lo).astype(np.int64) @ _CORNERS_INT.T) == 0
-        query_row = np.nonzero(unique)[0]
-        keys = keys[unique]
-        distinct, first = self._key_table
-        if len(distinct):
-            ascending = np.argsort(keys, kind="stable")  # ascending needles: a cache-friendly binary search
-            position = np.empty(len(keys), np.int64)
-            position[ascending] = np.searchsorted(distinct, keys[ascending])
-            np.minimum(position, len(distinct) - 1, out=position)
-            found = distinct[position] == keys
-            start = first[position]
-            counts = np.where(found, first[position + 1] - start, 0)
+    def search_tables(self) -> SearchTables:
+        """The key table and the distribution of pattern sizes, built on first use (a few tens of ms)."""
+        counts = np.bincount(self.keys, minlength=key_count(self.options.ratio_bins))
+        key_start = np.zeros(len(counts) + 1, dtype=np.int64)
+        np.cumsum(counts, out=key_start[1:])
+        log_edges = np.log(self.largest_edge_rad)
+        if len(log_edges):
+            ordered = np.sort(log_edges.astype(float))
+            grid = np.linspace(ordered[0], ordered[-1], LOG_EDGE_CDF_POINTS)
+            cdf = np.searchsorted(ordered, grid, side="right") / len(ordered)
+            start, step = float(grid[0]), float(grid[1] - grid[0])
         else:
-            start = counts = np.zeros(len(keys), np.int64)
-        coarse = np.bincount(query_row, weights=counts, minlength=len(ratios))
-        # expected chance hits: local density of the coarse bins (count + 1, so an empty
-        # neighbourhood is not taken as impossible) times the tolerance box, times the
-        # fraction of patterns whose scale falls within the scale tolerance
-        bin_volume = np.prod((hi - lo + 1) / nb, axis=1)
-        edges = self._sorted_log_edges
-        in_scale = (np.searchsorted(edges, log_edge + log_edge_tolerance)
-                    - np.searchsorted(edges, log_edge - log_edge_tolerance)) + 1.0
-        scale_fraction = np.minimum(1.0, in_scale / max(len(edges), 1))
-        expected = (coarse + 1.0) * np.prod(2.0 * tol, axis=1) / bin_volume * scale_fraction
-        total = int(counts.sum())
-        if total == 0:
-            return LookupResult(np.zeros(0, np.int64), np.zeros(0, np.int64), expected)
-        rows = np.repeat(query_row, counts)
-        index = np.arange(total) + np.repeat(start - (np.cumsum(counts) - counts), counts)
-        # scale test first (one number per pattern), then the ratios of the few left
-        close = np.abs(self._log_edges[index] - log_edge[rows]) <= log_edge_tolerance[rows]
-        rows, index = rows[close], index[close]
-        close = np.all(np.abs(np.take(self.ratios, index, axis=0) - ratios[rows]) <= tol[rows], axis=1)
-        return LookupResult(rows[close], index[close], expected)
+            cdf, start, step = np.zeros(2), 0.0, 0.0
+        return SearchTables(key_start, _rank_terms(self.options.ratio_bins), log_edges, start, step, cdf)
 
     # ------------------------------------------------------------ persistence
     def save(self, path: Path) -> Path:
@@ -285,7 +259,7 @@ def pattern_geometry(vectors: NDArray[np.float64]) -> tuple[NDArray, NDArray, ND
     (positions sorted by distance from the pattern centroid), ``ratios`` (M, 5)
     and ``largest`` (M,) in radians. Angles use 2·asin(chord/2), accurate for small separations.
     """
-    chords = np.linalg.norm(vectors[:, _EDGE_FROM] - vectors[:, _EDGE_TO], axis=-1)
+    chords = np.linalg.norm(vectors[:, EDGE_FROM] - vectors[:, EDGE_TO], axis=-1)
     edges = 2.0 * np.arcsin(np.clip(chords / 2.0, 0.0, 1.0))
     edges.sort(axis=1)
     largest = edges[:, 5]
@@ -379,8 +353,7 @@ def build_database(catalog: StarCatalog, options: DatabaseOptions) -> PatternDat
     order, ratios, largest = pattern_geometry(star_vectors[patterns])
     patterns = np.take_along_axis(patterns, order, axis=1).astype(np.int32)
     nb = options.ratio_bins
-    bins = np.clip(np.floor(ratios * nb), 0, nb - 1).astype(np.int64)
-    keys = (bins * nb ** np.arange(5, dtype=np.int64)).sum(axis=1)
+    keys = ratio_keys(np.clip(np.floor(ratios * nb), 0, nb - 1).astype(np.int64), nb)
     sort = np.argsort(keys, kind="stable")
     database = PatternDatabase(options, catalog.name, catalog_key(catalog), usable[chosen], star_vectors,
                                patterns[sort], ratios[sort].astype(np.float32), largest[sort].astype(np.float32),

@@ -2,12 +2,14 @@
 
 Patterns are formed from the brightest detections, brightest combinations first
 (all four-subsets of the ``max_pattern_detections`` brightest, ordered by their
-faintest member), as in Tetra (Brown & Stubis 2017). Every subset whose largest
-edge fits the database's pattern span is hashed at once; each hit whose ratios
-and absolute size agree within the propagated tolerance gives a star-to-star
-correspondence (canonical order), a 4-star Wahba attitude, and a verification
-(opnav.starid.verify). The first verified hit whose chance-match probability is
-below the threshold is the solution; if none is, there is no solution.
+faintest member), as in Tetra (Brown & Stubis 2017), one brightness level at a
+time. Every subset whose largest edge fits the database's pattern span is
+looked up; each hit whose ratios and absolute size agree within the propagated
+tolerance gives a star-to-star correspondence (canonical order) and a 4-star
+Wahba attitude, kept if all four stars fit it (the compiled loop:
+opnav.starid.kernels.search_patterns). Each such candidate is verified
+(opnav.starid.verify); the first whose chance-match probability is below the
+threshold is the solution; if none is, there is no solution.
 
 Expected chance hypotheses, for the verification: a pattern hits by chance about
 (n_bins + 1)·Π(2·tolᵢ)/V_bins · f_L database patterns, with n_bins the patterns
@@ -28,9 +30,10 @@ from numpy.typing import NDArray
 from opnav.camera import PinholeCamera
 from opnav.catalog import StarCatalog
 from opnav.errors import NoSolutionError
-from opnav.starid.database import PatternDatabase, pattern_geometry
+from opnav.starid.database import PatternDatabase
+from opnav.starid.kernels import search_patterns
 from opnav.starid.options import StarIdOptions
-from opnav.starid.verify import Detections, Verification, quick_wahba, verify_attitude
+from opnav.starid.verify import Detections, Verification, verify_attitude
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +47,11 @@ def _ordered_quads(n: int) -> NDArray[np.int64]:
     return quads
 
 
+LEVELS = (4, 5, 6, 8, 10, 12, 16)
+"""The search takes the patterns among the 4 brightest detections first (one pattern), then those adding the
+5th, the 6th, the 7th–8th, …: most frames solve with the first few patterns, so each level's lookups and
+verifications stop as soon as one verifies."""
+
 _QUADS_40 = _ordered_quads(40)
 """Read-only table of the 4-subsets of the 40 brightest detections; a prefix serves any smaller n."""
 
@@ -53,25 +61,6 @@ def quads_of(n: int) -> NDArray[np.int64]:
     if n <= 40:
         return _QUADS_40[: comb(n, 4)]
     return _ordered_quads(n)
-
-
-def _pattern_hits(quads: NDArray, detections: Detections, database: PatternDatabase, options: StarIdOptions):
-    """Geometry, lookup and scale test of the detection quadruples ``quads``; None when none fits the span."""
-    vectors = detections.vectors_uvw[quads]
-    order, ratios, largest = pattern_geometry(vectors)
-    span = database.pattern_span_rad * (1.0 + options.fov_tolerance_frac) + 4.0 * float(detections.sigma_rad.max())
-    sigma_edge = np.sqrt(2.0) * detections.sigma_rad[quads].max(axis=1)
-    usable = (largest <= span) & (largest > 20.0 * sigma_edge)
-    if not usable.any():
-        return None
-    quads, order, ratios, largest, sigma_edge = (quads[usable], order[usable], ratios[usable], largest[usable],
-                                                 sigma_edge[usable])
-    n = options.pattern_n_sigma
-    ratio_tol = n * sigma_edge[:, None] * np.sqrt(1.0 + ratios**2) / largest[:, None] + 1e-4
-    log_scale_tol = n * sigma_edge / largest + options.fov_tolerance_frac
-    rows, hits, expected = database.lookup(ratios, ratio_tol, np.log(largest), log_scale_tol)
-    sort = np.argsort(rows, kind="stable")
-    return quads, order, rows[sort], hits[sort], float(expected.sum())
 
 
 def solve_lost_in_space(detections: Detections, camera: PinholeCamera, database: PatternDatabase,
@@ -88,50 +77,44 @@ def solve_lost_in_space(detections: Detections, camera: PinholeCamera, database:
     if n_use < 4:
         raise NoSolutionError(f"lost-in-space needs at least 4 usable detections, got {len(detections)}")
     all_quads = quads_of(n_use)
-    det_points = detections.pixels()  # match_nearest compares all pairs (builds a tree only when many)
+    vectors = np.ascontiguousarray(detections.vectors_uvw[:n_use])
+    sigma_rad = np.ascontiguousarray(detections.sigma_rad[:n_use])
+    span = database.pattern_span_rad * (1.0 + options.fov_tolerance_frac) + 4.0 * float(sigma_rad.max())
+    tables = database.search_tables
     radius_px = max(options.match_n_sigma * float(detections.sigma_px.max()), options.min_match_radius_px)
     expected_chance = 0.0
-    tried = n_patterns = n_hits = 0
+    tried = n_patterns = n_hits = n_verified = 0
     previous = 4
-    # progressively fainter: first the patterns among the 6 brightest, then those adding the 7th–8th, …
-    for level in sorted({min(n, n_use) for n in (6, 8, 10, 12, 16, n_use)}):
+    # progressively fainter (LEVELS)
+    for level in sorted({min(n, n_use) for n in LEVELS + (n_use,)}):
         first, last = comb(previous, 4), comb(level, 4)  # the quads of range(m) are the first C(m, 4)
         previous = level
-        quads = all_quads[first:last]
-        if not len(quads):
+        if tried >= options.max_candidates or first == last:
             continue
-        candidates = _pattern_hits(quads, detections, database, options)
-        if candidates is None:
-            continue
-        quads, order, rows, hits, chance = candidates
-        n_patterns += len(quads)
-        n_hits += len(hits)
-        expected_chance += chance
-        for row, hit in zip(rows, hits):
-            if tried >= options.max_candidates:
-                break
-            tried += 1
-            det_positions = quads[row][order[row]]
-            body = detections.vectors_uvw[det_positions]
-            reference = database.star_vectors[database.patterns[hit]]
-            candidate = quick_wahba(body, reference)
-            limit = options.pattern_n_sigma * np.sqrt(2.0) * detections.sigma_rad[det_positions].max() * 2.0
-            if np.max(np.linalg.norm(body - reference @ candidate.T, axis=1)) > limit:
-                continue  # wrong correspondence or mirrored pattern
-            result = verify_attitude(candidate, detections, det_points, catalog, camera, epoch_jyear,
-                                     radius_px, n_anchor=4, expected_chance_hypotheses=expected_chance,
+        candidates, looked_up, hits, taken, expected = search_patterns(
+            vectors, sigma_rad, all_quads[first:last], span, options.pattern_n_sigma, options.fov_tolerance_frac,
+            tables.key_start, tables.rank_terms, tables.log_edges, database.ratios, database.patterns,
+            database.star_vectors, tables.cdf_start, tables.cdf_step, tables.cdf, options.max_candidates - tried)
+        n_patterns += looked_up
+        n_hits += hits
+        tried += taken
+        expected_chance += expected
+        for candidate in candidates:
+            n_verified += 1
+            result = verify_attitude(candidate, detections, catalog, camera, epoch_jyear, radius_px,
+                                     n_anchor=4, expected_chance_hypotheses=expected_chance,
                                      wahba_method=options.wahba_method, k_sigma=options.outlier_k_sigma,
                                      min_stars=max(options.min_stars, 4))
             if result is None:
                 continue
             if result.chance_probability <= options.max_chance_probability:
                 log.info("lost in space: solved with %d stars after %d candidates (chance probability %.2g)",
-                         result.fit.n_stars, tried, result.chance_probability)
+                         result.fit.n_stars, n_verified, result.chance_probability)
                 return result
-            log.debug("candidate %d rejected: %d stars, chance probability %.2g", tried, result.fit.n_stars,
+            log.debug("candidate %d rejected: %d stars, chance probability %.2g", n_verified, result.fit.n_stars,
                       result.chance_probability)
     if n_patterns == 0:
         raise NoSolutionError("no four bright detections lie close enough together to form a pattern")
     raise NoSolutionError(f"no star pattern verified: {n_patterns} patterns, {n_hits} database hits, "
-                          f"{tried} verified, none with a chance-match probability below "
+                          f"{n_verified} consistent and verified, none with a chance-match probability below "
                           f"{options.max_chance_probability:g}")

@@ -119,12 +119,11 @@ def solve_tracking(detections: Detections, camera: PinholeCamera, catalog: StarC
     n_det = len(detections)
     expected_chance = float(n_det * (n_det - 1) / 2.0 * (q1[:, None] * q2).sum())
     order = np.argsort(-score, kind="stable")
-    det_tree = detections.tree()
     for h in order[: 20]:
         if score[h] < options.min_stars:
             break
         matrix = correction[h] @ prior_matrix
-        result = verify_attitude(matrix, detections, det_tree, catalog, camera, epoch_jyear, radius_px,
+        result = verify_attitude(matrix, detections, catalog, camera, epoch_jyear, radius_px,
                                  n_anchor=2, expected_chance_hypotheses=expected_chance,
                                  wahba_method=options.wahba_method, k_sigma=options.outlier_k_sigma,
                                  min_stars=options.min_stars)

@@ -3,8 +3,11 @@
 Given a candidate attitude A (ICRF → camera), the catalog stars inside the
 image are projected through the camera model and each is paired with the
 nearest unused detection within ``radius_px`` (one-to-one, closest pairs
-first). The attitude is refitted with all pairs (:func:`opnav.attitude.fit_attitude`),
-and the matching repeated once with the refined attitude.
+first). The attitude is refitted to those pairs (weighted SVD) and the
+matching repeated with it; the final pairs give the fit with one round of
+outlier rejection (the algorithm of :func:`opnav.attitude.fit_attitude`). All of
+it is compiled (opnav.starid.kernels.verify_candidate); only the catalog's
+KD-tree query (scipy) runs before it.
 
 Chance-match probability (the null hypothesis: the detections are unrelated
 to the catalog stars at this attitude). A hypothesis is formed from
@@ -25,16 +28,20 @@ as tetra3 does.
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 from scipy.special import bdtrc
 
-from opnav.attitude import AttitudeError, AttitudeFit, fit_attitude
+from opnav.attitude import RAD_TO_ARCSEC, WAHBA_METHODS, AttitudeFit
 from opnav.camera import PinholeCamera
 from opnav.catalog import StarCatalog
+from opnav.errors import InputError
+from opnav.starid.kernels import verify_candidate
+from opnav.wahba_core import WAHBA_OK
 
 
 MIN_EXPECTED_CHANCE_HYPOTHESES = 1e-3
@@ -63,14 +70,6 @@ class Detections:
     def __len__(self) -> int:
         return len(self.row)
 
-    def tree(self) -> cKDTree:
-        """KD-tree on the pixel positions."""
-        return cKDTree(self.pixels())
-
-    def pixels(self) -> NDArray[np.float64]:
-        """(N, 2) pixel positions (x, y): what :func:`match_nearest` needs when it compares all pairs."""
-        return np.column_stack([self.x_px, self.y_px])
-
 
 @dataclass(frozen=True)
 class FieldStars:
@@ -96,11 +95,15 @@ class Verification:
     chance_probability: float
 
 
+def cone_radius_rad(camera: PinholeCamera, margin_rad: float = 0.0) -> float:
+    """Radius of the cone holding every star the camera can see: its half-diagonal (+5 %, + margin), radians."""
+    return min(math.radians(camera.diagonal_fov_deg / 2.0) * 1.05 + margin_rad, math.pi / 2)
+
+
 def cone_stars(catalog: StarCatalog, camera: PinholeCamera, boresight_icrf: NDArray, epoch_jyear: float,
                margin_rad: float = 0.0) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-    """Catalog positions and ICRF directions at the epoch of the stars within the camera's half-diagonal (+ margin)."""
-    half_diagonal = np.radians(camera.diagonal_fov_deg / 2.0) * 1.05 + margin_rad
-    return catalog.cone_directions(boresight_icrf, min(half_diagonal, np.pi / 2), epoch_jyear)
+    """Catalog positions and ICRF directions at the epoch of the stars within :func:`cone_radius_rad`."""
+    return catalog.cone_directions(boresight_icrf, cone_radius_rad(camera, margin_rad), epoch_jyear)
 
 
 def project_stars(index: NDArray[np.int64], directions: NDArray[np.float64], camera: PinholeCamera, matrix: NDArray,
@@ -125,64 +128,15 @@ def field_stars(catalog: StarCatalog, camera: PinholeCamera, matrix: NDArray, ep
     return project_stars(index, directions, camera, matrix, margin_px)
 
 
-BRUTE_FORCE_PAIRS = 20000
-"""match_nearest compares every star with every detection (one array operation) up to this many pairs."""
-
-
-def match_nearest(tree: cKDTree | NDArray, x_px: NDArray, y_px: NDArray, radius_px: float) -> tuple[NDArray, NDArray]:
-    """One-to-one pairs (star position, detection position) closer than ``radius_px``, closest pairs first.
-
-    ``tree``: a KD-tree on the detection pixel positions, or those positions (N, 2) (a tree is built
-    when there are many). Each star is paired among its 3 nearest detections; small problems compare
-    all pairs directly, with the same result as the tree.
-    """
-    if not len(x_px):
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    points = tree.data if isinstance(tree, cKDTree) else np.asarray(tree, dtype=float).reshape(-1, 2)
-    if not len(points):
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    k = min(3, len(points))
-    if len(x_px) * len(points) <= BRUTE_FORCE_PAIRS:
-        squared = (np.subtract.outer(x_px, points[:, 0]) ** 2 + np.subtract.outer(y_px, points[:, 1]) ** 2)
-        nearest = np.argsort(squared, axis=1, kind="stable")[:, :k]
-        distance = np.sqrt(np.take_along_axis(squared, nearest, axis=1))
-        distance[distance >= radius_px] = np.inf
-    else:
-        tree = tree if isinstance(tree, cKDTree) else cKDTree(points)
-        distance, nearest = tree.query(np.column_stack([x_px, y_px]), k=k, distance_upper_bound=radius_px)
-        distance, nearest = distance.reshape(len(x_px), k), nearest.reshape(len(x_px), k)
-    star = np.repeat(np.arange(len(x_px)), k)
-    distance, nearest = distance.ravel(), nearest.ravel()
-    ok = np.isfinite(distance)
-    star, distance, nearest = star[ok], distance[ok], nearest[ok]
-    order = np.argsort(distance, kind="stable")
-    used_star, used_det = set(), set()
-    pairs_star, pairs_det = [], []
-    for s, d in zip(star[order].tolist(), nearest[order].tolist()):
-        if s in used_star or d in used_det:
-            continue
-        used_star.add(s)
-        used_det.add(d)
-        pairs_star.append(s)
-        pairs_det.append(d)
-    return np.asarray(pairs_star, dtype=np.int64), np.asarray(pairs_det, dtype=np.int64)
-
-
-def quick_wahba(body: NDArray, reference: NDArray, sigmas: NDArray | float = 1.0) -> NDArray[np.float64]:
-    """The weighted SVD solution of Wahba's problem (Markley 1988) without checks or covariance: the search's
-    inner loop. :func:`opnav.attitude.fit_attitude` gives the final, checked solution."""
-    weights = np.broadcast_to(1.0 / np.asarray(sigmas, float) ** 2, (len(body),))
-    profile = (body * weights[:, None]).T @ reference
-    u, _, vt = np.linalg.svd(profile)
-    if _det3(u) * _det3(vt) < 0:
-        u[:, 2] = -u[:, 2]
-    return u @ vt
-
-
-def _det3(m: NDArray) -> float:
-    """Determinant of a 3×3 matrix (here ±1: an orthogonal factor of an SVD), by the triple product."""
-    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
-    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+@functools.lru_cache(maxsize=64)
+def camera_parameters(camera: PinholeCamera) -> NDArray[np.float64]:
+    """The pinhole + Brown–Conrady camera as the compiled matching reads it (opnav.starid.kernels._project);
+    read-only, memoized (cameras are immutable)."""
+    d = camera.distortion
+    parameters = np.array([camera.focal_x_px, camera.focal_y_px, camera.center_x_px, camera.center_y_px,
+                           camera.width_px, camera.height_px, d.k1, d.k2, d.k3, d.p1, d.p2], dtype=float)
+    parameters.setflags(write=False)
+    return parameters
 
 
 def binomial_tail(k: int, n: int, p: float) -> float:
@@ -194,40 +148,33 @@ def binomial_tail(k: int, n: int, p: float) -> float:
     return float(bdtrc(k - 1, n, min(max(p, 0.0), 1.0)))
 
 
-def verify_attitude(matrix: NDArray, detections: Detections, det_tree: cKDTree | NDArray, catalog: StarCatalog,
-                    camera: PinholeCamera, epoch_jyear: float, radius_px: float, n_anchor: int,
-                    expected_chance_hypotheses: float, wahba_method: str = "svd",
+def verify_attitude(matrix: NDArray, detections: Detections, catalog: StarCatalog, camera: PinholeCamera,
+                    epoch_jyear: float, radius_px: float, n_anchor: int, expected_chance_hypotheses: float,
+                    wahba_method: str = "svd",
                     k_sigma: float | None = 4.0, min_stars: int = 3) -> Verification | None:
-    """Match, refit twice and score a candidate attitude (module docstring); None if fewer than ``min_stars`` match.
-
-    ``det_tree``: a KD-tree on the detection pixel positions or those positions (N, 2) (:func:`match_nearest`).
-    """
-    index, directions = cone_stars(catalog, camera, np.asarray(matrix)[0], epoch_jyear, 0.01)
-    # match with the candidate attitude and refit (plain weighted SVD), then match again and fit for real
-    stars = project_stars(index, directions, camera, matrix)
-    star_pos, det_pos = match_nearest(det_tree, stars.x_px, stars.y_px, radius_px)
-    if len(star_pos) < min_stars:
-        return None
-    refined = quick_wahba(detections.vectors_uvw[det_pos], stars.directions_icrf[star_pos],
-                          detections.sigma_rad[det_pos])
-    stars = project_stars(index, directions, camera, refined)
-    star_pos, det_pos = match_nearest(det_tree, stars.x_px, stars.y_px, radius_px)
-    if len(star_pos) < min_stars:
-        return None
+    """Match, refit twice and score a candidate attitude (module docstring); None if fewer than ``min_stars`` match."""
+    matrix = np.ascontiguousarray(matrix, dtype=float)  # one compiled signature for every caller
+    boresight = matrix[0]
+    radius = cone_radius_rad(camera, 0.01)
+    candidates = catalog.cone_candidates(boresight, radius, epoch_jyear)
     try:
-        fit = fit_attitude(detections.vectors_uvw[det_pos], stars.directions_icrf[star_pos],
-                           detections.sigma_rad[det_pos], method=wahba_method, k_sigma=k_sigma, min_stars=min_stars)
-    except AttitudeError:
+        method = WAHBA_METHODS[wahba_method]
+    except KeyError:
+        raise InputError(f"unknown Wahba method {wahba_method!r}; known: {sorted(WAHBA_METHODS)}") from None
+    # directions at the epoch, match with the candidate attitude, refit, match again, final fit (compiled)
+    status, catalog_index, det_pos, directions, n_field, fitted, covariance, residuals, keep, factor = \
+        verify_candidate(candidates, catalog.motion_table, float(epoch_jyear), math.cos(radius), matrix,
+                         camera_parameters(camera), detections.x_px, detections.y_px, detections.vectors_uvw,
+                         detections.sigma_rad, float(radius_px), int(min_stars), method,
+                         -1.0 if k_sigma is None else float(k_sigma))
+    if status != WAHBA_OK:
         return None
-    keep = fit.inliers
     n_matched = int(keep.sum())
-    n_field = len(stars.catalog_index)
     area = float(camera.width_px * camera.height_px)
     p = min(1.0, n_field * np.pi * radius_px**2 / area)
     n_other = max(len(detections) - n_anchor, 0)
     probability = min(1.0, max(expected_chance_hypotheses, MIN_EXPECTED_CHANCE_HYPOTHESES) *
                       binomial_tail(n_matched - n_anchor, n_other, p))
-    final = AttitudeFit(fit.matrix, fit.covariance_rad2, fit.residuals_arcsec[keep], np.ones(n_matched, bool),
-                        fit.method, fit.k_sigma, fit.variance_factor)
-    return Verification(final, det_pos[keep], stars.catalog_index[star_pos[keep]],
-                        stars.directions_icrf[star_pos[keep]], n_field, probability)
+    final = AttitudeFit(fitted, covariance, residuals[keep] * RAD_TO_ARCSEC, np.ones(n_matched, bool), wahba_method,
+                        float("nan") if k_sigma is None else float(k_sigma), float(factor))
+    return Verification(final, det_pos[keep], catalog_index[keep], directions[keep], int(n_field), probability)
