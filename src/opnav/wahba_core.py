@@ -65,6 +65,30 @@ def qmethod_rotation(profile: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def unit_rows(vectors: np.ndarray):
+    """Each row of ``vectors`` (N, 3) divided by its length; (rows, False) if a row is zero, NaN or infinite."""
+    out = np.empty((vectors.shape[0], 3))
+    for k in range(vectors.shape[0]):
+        norm = np.sqrt(vectors[k, 0] ** 2 + vectors[k, 1] ** 2 + vectors[k, 2] ** 2)
+        if not (np.isfinite(norm) and norm > 0.0):
+            return out, False
+        for i in range(3):
+            out[k, i] = vectors[k, i] / norm
+    return out, True
+
+
+@njit(cache=True)
+def weighted_profile(body: np.ndarray, reference: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Wahba's attitude profile matrix B = Σ wₖ bₖ rₖᵀ of paired unit vectors (N, 3) (Markley 1988)."""
+    profile = np.zeros((3, 3))
+    for k in range(body.shape[0]):
+        for i in range(3):
+            for j in range(3):
+                profile[i, j] += weights[k] * body[k, i] * reference[k, j]
+    return profile
+
+
+@njit(cache=True)
 def residual_angles(body: np.ndarray, reference: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     """Angle between each ``body[k]`` and ``rotation @ reference[k]`` (unit vectors),
     radians: 2·asin(|b − A r|/2)."""
@@ -90,32 +114,22 @@ def solve_wahba(body: np.ndarray, reference: np.ndarray, sigmas: np.ndarray, met
     rad²; residual angle of each pair, radians; χ² = Σ (residualᵢ/σᵢ)²).
     """
     n = body.shape[0]
-    b = np.empty((n, 3))
-    r = np.empty((n, 3))
+    b, body_ok = unit_rows(body)
+    r, reference_ok = unit_rows(reference)
+    if not (body_ok and reference_ok):
+        return WAHBA_NOT_FINITE, np.eye(3), np.zeros((3, 3)), np.zeros(n), 0.0
     weights = np.empty(n)
     for k in range(n):
-        nb = np.sqrt(body[k, 0] ** 2 + body[k, 1] ** 2 + body[k, 2] ** 2)
-        nr = np.sqrt(reference[k, 0] ** 2 + reference[k, 1] ** 2 + reference[k, 2] ** 2)
-        if not (np.isfinite(nb) and np.isfinite(nr) and nb > 0.0 and nr > 0.0):
-            return WAHBA_NOT_FINITE, np.eye(3), np.zeros((3, 3)), np.zeros(n), 0.0
         if not sigmas[k] > 0.0:  # also catches NaN
             return WAHBA_BAD_SIGMA, np.eye(3), np.zeros((3, 3)), np.zeros(n), 0.0
-        for i in range(3):
-            b[k, i] = body[k, i] / nb
-            r[k, i] = reference[k, i] / nr
         weights[k] = 1.0 / sigmas[k] ** 2
-    profile = np.zeros((3, 3))
+    profile = weighted_profile(b, r, weights)
     information = np.zeros((3, 3))
-    total = 0.0
     for k in range(n):
-        w = weights[k]
-        total += w
         for i in range(3):
+            information[i, i] += weights[k]
             for j in range(3):
-                profile[i, j] += w * b[k, i] * r[k, j]
-                information[i, j] -= w * b[k, i] * b[k, j]
-    for i in range(3):
-        information[i, i] += total
+                information[i, j] -= weights[k] * b[k, i] * b[k, j]
     eigenvalues, eigenvectors = np.linalg.eigh(information)
     if not eigenvalues[0] * COLLINEAR_CONDITION > eigenvalues[2]:
         return WAHBA_COLLINEAR, np.eye(3), np.zeros((3, 3)), np.zeros(n), 0.0
@@ -161,15 +175,7 @@ def fit_core(body: np.ndarray, reference: np.ndarray, sigmas: np.ndarray, method
                                                                 method)
             if status != WAHBA_OK:
                 return status, rotation, covariance, residuals, inliers, 1.0, False
-            unit_body = np.empty((n, 3))
-            unit_reference = np.empty((n, 3))
-            for k in range(n):
-                nb = np.sqrt(body[k, 0] ** 2 + body[k, 1] ** 2 + body[k, 2] ** 2)
-                nr = np.sqrt(reference[k, 0] ** 2 + reference[k, 1] ** 2 + reference[k, 2] ** 2)
-                for i in range(3):
-                    unit_body[k, i] = body[k, i] / nb
-                    unit_reference[k, i] = reference[k, i] / nr
-            residuals = residual_angles(unit_body, unit_reference, rotation)
+            residuals = residual_angles(unit_rows(body)[0], unit_rows(reference)[0], rotation)  # all stars
         elif n_out:
             kept_all = True
             inliers[:] = True

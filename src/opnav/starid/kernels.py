@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from opnav.wahba_core import WAHBA_OK, fit_core, svd_rotation
+from opnav.wahba_core import WAHBA_OK, fit_core, svd_rotation, weighted_profile
 
 SQRT2 = np.sqrt(2.0)
 
@@ -165,6 +165,7 @@ def search_patterns(vectors, sigma_rad, quads, span_rad, n_sigma, fov_tolerance_
     n_ok = 0
     body = np.empty((4, 3))
     reference = np.empty((4, 3))
+    equal_weights = np.ones(4)
     distance = np.empty(4)
     centre = np.empty(3)
     order = np.empty(4, np.int64)
@@ -187,15 +188,11 @@ def search_patterns(vectors, sigma_rad, quads, span_rad, n_sigma, fov_tolerance_
                 j -= 1
             order[j + 1] = m
         stars = db_patterns[hit_pattern[h]]
-        profile = np.zeros((3, 3))
         for m in range(4):
             for k in range(3):
                 body[m, k] = vectors[quad[order[m]], k]
                 reference[m, k] = star_vectors[stars[m], k]
-            for i in range(3):
-                for j in range(3):
-                    profile[i, j] += body[m, i] * reference[m, j]
-        rotation = svd_rotation(profile)
+        rotation = svd_rotation(weighted_profile(body, reference, equal_weights))
         # the four stars must fit the rotation within their errors (a wrong correspondence or a
         # mirrored pattern does not)
         misfit = 0.0
@@ -296,13 +293,9 @@ def match_refined(directions, matrix, camera, det_x, det_y, det_vectors, det_sig
     n = _match(x, y, inside, det_x, det_y, radius_px, star_pos, det_pos)
     if n < min_stars:
         return star_pos[:0], det_pos[:0], 0
-    profile = np.zeros((3, 3))
-    for k in range(n):
-        weight = 1.0 / det_sigma_rad[det_pos[k]] ** 2
-        for i in range(3):
-            for j in range(3):
-                profile[i, j] += weight * det_vectors[det_pos[k], i] * directions[star_pos[k], j]
-    refined = svd_rotation(profile)
+    matched = det_pos[:n]
+    refined = svd_rotation(weighted_profile(det_vectors[matched], directions[star_pos[:n]],
+                                            1.0 / det_sigma_rad[matched] ** 2))
     inside = _project(directions, refined, camera, x, y)
     n = _match(x, y, inside, det_x, det_y, radius_px, star_pos, det_pos)
     n_inside = int(inside.sum())

@@ -41,8 +41,9 @@ class StarIdOptions:
     fov_tolerance_frac: float = 0.002
     """Relative error allowed on the camera's plate scale (focal length) when comparing pattern sizes."""
     max_pattern_detections: int = 20
-    """Patterns are formed from the brightest this many detections, 8 brightest first (70 patterns), then
-    up to 12, 16 and this many (C(20, 4) = 4845 patterns in all)."""
+    """Patterns are formed from the brightest this many detections, level by level (opnav.starid.lost_in_space
+    LEVELS): the 4 brightest first (one pattern), then up to 5, 6, 8, 10, 12, 16 and this many
+    (C(20, 4) = 4845 patterns in all)."""
     max_candidates: int = 400
     """At most this many hash hits are verified before giving up."""
     max_chance_probability: float = 1e-5
