@@ -20,6 +20,7 @@ looked up so far (PatternDatabase.lookup).
 
 from __future__ import annotations
 
+import functools
 import logging
 from itertools import combinations
 from math import comb
@@ -52,14 +53,17 @@ LEVELS = (4, 5, 6, 8, 10, 12, 16)
 5th, the 6th, the 7th–8th, …: most frames solve with the first few patterns, so each level's lookups and
 verifications stop as soon as one verifies."""
 
-_QUADS_40 = _ordered_quads(40)
-"""Read-only table of the 4-subsets of the 40 brightest detections; a prefix serves any smaller n."""
+@functools.lru_cache(maxsize=1)
+def _quads_40() -> NDArray[np.int64]:
+    """Read-only table of the 4-subsets of the 40 brightest detections (a prefix serves any smaller n); built on
+    first use, not at import (about 30 ms)."""
+    return _ordered_quads(40)
 
 
 def quads_of(n: int) -> NDArray[np.int64]:
     """The 4-subsets of range(n) in brightness order (a prefix of a constant table when n ≤ 40)."""
     if n <= 40:
-        return _QUADS_40[: comb(n, 4)]
+        return _quads_40()[: comb(n, 4)]
     return _ordered_quads(n)
 
 
