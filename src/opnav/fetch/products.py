@@ -113,14 +113,20 @@ def candidate_products(candidates_csv: str | Path) -> list[str]:
     return list(dict.fromkeys(read_csv(candidates_csv)["product"]))
 
 
+def _product_row(table_csv: str | Path, product: str, missing: str) -> pd.Series:
+    """The first row of ``table_csv`` for ``product``; InputError "<file>: product <p> <missing>" if none."""
+    rows = read_csv(table_csv)
+    rows = rows[rows["product"] == product]
+    if rows.empty:
+        raise InputError(f"{table_csv}: product {product} {missing}")
+    return rows.iloc[0]
+
+
 def fetch_product_label(source: PdsSource, candidates_csv: str | Path, product: str, out: str | Path,
                         policy: FetchPolicy) -> None:
     """Download one product's label (its URL from the candidates table)."""
-    rows = read_csv(candidates_csv)
-    rows = rows[rows["product"] == product]
-    if rows.empty:
-        raise InputError(f"{candidates_csv}: product {product} is not a candidate")
-    url = pds.product_label_url(source.volume_url, rows["file_specification"].iloc[0])
+    row = _product_row(candidates_csv, product, "is not a candidate")
+    url = pds.product_label_url(source.volume_url, row["file_specification"])
     download(url, out, policy, product=f"{product} label")
 
 
@@ -155,11 +161,7 @@ def selected_product(selection_csv: str | Path, image: str) -> str:
 def fetch_product_data(source: PdsSource, selection_csv: str | Path, product: str, out: str | Path,
                        policy: FetchPolicy) -> None:
     """Download the FITS file a selected product's label points to, checking its stated size."""
-    rows = read_csv(selection_csv)
-    rows = rows[rows["product"] == product]
-    if rows.empty:
-        raise InputError(f"{selection_csv}: product {product} was not selected")
-    row = rows.iloc[0]
+    row = _product_row(selection_csv, product, "was not selected")
     label_url = pds.product_label_url(source.volume_url, row["file_specification"])
     expected = int(row["expected_bytes"]) if row["expected_bytes"] else None
     download(pds.data_file_url(label_url, row["data_file"]), out, policy, product=product, expected_size=expected)
