@@ -9,7 +9,9 @@ error functions over a pixel's edges. Weighted least squares by Gauss–Newton
 on the normal equations (a 10⁻³ Levenberg damping of the diagonal, steps
 limited to 1 px in position and 30 % in σ), each stamp until its own steps
 fall below 10⁻³ px and 10⁻³ relative. Pixel variance = background noise² +
-model/gain; the covariance is (JᵀWJ)⁻¹ scaled by max(1, χ²/dof). Pixels with
+model/gain; the covariance is (JᵀWJ)⁻¹ scaled by max(1, χ²/dof), or, without a gain, the sandwich
+covariance of a background-weighted fit whose photon noise is estimated from the stamp's excess χ²
+(:func:`_covariance_model`). Pixels with
 zero weight (saturated, bleed trail, masked, other objects) drop out, which is
 the saturation-aware centroid. Its precision reaches the Cramér–Rao bound of a
 Gaussian PSF (Winick 1986, JOSA A 3, 1809; Lindegren 2013 for the form
@@ -38,6 +40,11 @@ CONVERGED_STEP = 1e-3
 """A fit has converged when its last step moved the centre by at most this many px and the flux and σ by at
 most this fraction: Gauss–Newton converges fast near the solution, so the error left is far smaller, against
 centroid errors of ≥ 0.005 px."""
+MEMBER_COLUMNS = 12
+"""Per-source row of the kernels: x, y, flux, σ_x, σ_y, σ_flux, then (without a gain) the background part
+(H⁻¹)_pp of the variance of x, y, flux and its photon part (H⁻¹MH⁻¹)_pp (:func:`_covariance_model`)."""
+GROUP_COLUMNS = 7
+"""Per-stamp row: σ_psf, background, χ²_red, ok (1/0), iterations, excess χ², photon factor Σwm − tr(H⁻¹M)."""
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
 _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 
@@ -66,6 +73,13 @@ class GaussFit:
     """(N,) χ² per degree of freedom at the solution."""
     ok: np.ndarray
     """(N,) the fit converged to finite values with its centres inside the stamp."""
+    variance_parts: np.ndarray
+    """(N, K, 6) without a gain: the background part of the variance of x, y, flux (px², px², DN²) and its photon
+    part per unit 1/g (:func:`_covariance_model`); NaN with a gain."""
+    excess_chi2: np.ndarray
+    """(N,) χ² − (pixels − parameters) of each stamp."""
+    photon_factor: np.ndarray
+    """(N,) Σ w·m − tr(H⁻¹M) of each stamp (without a gain; NaN with one): excess χ² = this / g on average."""
 
 
 def fit_gaussians(stamps: np.ndarray, valid: np.ndarray, noise_var: np.ndarray, row0: np.ndarray,
@@ -88,14 +102,15 @@ def fit_gaussians(stamps: np.ndarray, valid: np.ndarray, noise_var: np.ndarray, 
                                   np.ascontiguousarray(np.asarray(y0, dtype=np.float64).ravel()),
                                   np.ascontiguousarray(np.asarray(flux0, dtype=np.float64).ravel()),
                                   np.asarray(sigma0, dtype=np.float64), k, _gain(gain_e_per_dn), int(max_iterations))
-    return gauss_fit_from_arrays(members.reshape(n, k, 6), groups)
+    return gauss_fit_from_arrays(members.reshape(n, k, MEMBER_COLUMNS), groups)
 
 
 def gauss_fit_from_arrays(members: np.ndarray, groups: np.ndarray) -> GaussFit:
-    """GaussFit from the kernels' (N, K, 6) member rows and (N, 5) stamp rows."""
+    """GaussFit from the kernels' (N, K, MEMBER_COLUMNS) member rows and (N, GROUP_COLUMNS) stamp rows."""
     return GaussFit(x_px=members[..., 0], y_px=members[..., 1], flux=members[..., 2], sigma_x_px=members[..., 3],
                     sigma_y_px=members[..., 4], sigma_flux=members[..., 5], psf_sigma_px=groups[:, 0],
-                    background=groups[:, 1], chi2_red=groups[:, 2], ok=groups[:, 3] > 0)
+                    background=groups[:, 1], chi2_red=groups[:, 2], ok=groups[:, 3] > 0,
+                    variance_parts=members[..., 6:12], excess_chi2=groups[:, 5], photon_factor=groups[:, 6])
 
 
 def _gain(gain_e_per_dn: float | None) -> float:
@@ -159,8 +174,12 @@ def _cholesky_solve(low, b):
 
 @njit(cache=True, error_model="numpy")
 def _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, normal, gradient, jac, ex, dex, sex,
-                      ey, dey, sey):
-    """Fill ``normal`` = JᵀWJ and ``gradient`` = JᵀW(d − m) at ``params``; returns (χ², Σ weight mask)."""
+                      ey, dey, sey, photon):
+    """Fill ``normal`` = JᵀWJ and ``gradient`` = JᵀW(d − m) at ``params``; returns (χ², Σ weight mask, Σ w·m).
+
+    With ``photon`` of shape (n_par, n_par) (the final pass of a fit without a gain) it also accumulates
+    Σ w² m J Jᵀ, m the model where positive: the information a photon-noise variance ∝ m adds to the sandwich
+    covariance (:func:`fit_one`); pass a (0, 0) array otherwise."""
     h, w = data.shape
     n_par = 3 * k + 2
     sigma, background = params[3 * k], params[3 * k + 1]
@@ -169,8 +188,12 @@ def _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, no
         _stamp_terms(float(row0), h, params[k + s], sigma, ey[s], dey[s], sey[s])
     normal[:, :] = 0.0
     gradient[:] = 0.0
+    want_photon = photon.shape[0] == n_par
+    if want_photon:
+        photon[:, :] = 0.0
     chi2 = 0.0
     used = 0.0
+    signal = 0.0
     for i in range(h):
         for j in range(w):
             if not weight_mask[i, j]:
@@ -199,10 +222,41 @@ def _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, no
                 gradient[p] += wp * residual
                 for q in range(p + 1):
                     normal[p, q] += wp * jac[q]
+            if want_photon and model > 0:
+                signal += weight * model
+                w2m = weight * weight * model
+                for p in range(n_par):
+                    for q in range(p + 1):
+                        photon[p, q] += w2m * jac[p] * jac[q]
     for p in range(n_par):
         for q in range(p + 1, n_par):
             normal[p, q] = normal[q, p]
-    return chi2, used
+            if want_photon:
+                photon[p, q] = photon[q, p]
+    return chi2, used, signal
+
+
+@njit(cache=True, error_model="numpy")
+def _covariance_model(inverse, photon, chi2, used, signal, n_par, gain):
+    """(scale of H⁻¹, excess χ², photon factor) of the fit's covariance, H = JᵀWJ.
+
+    With a gain the weights hold the photon noise: the covariance is H⁻¹ scaled by max(1, χ²/dof) (model
+    error). Without one they hold the background noise alone, while the pixels' true variance is
+    v = σ_bg² + m/g (m the model): the least-squares estimate then has the sandwich covariance
+    H⁻¹ (Σ w² v J Jᵀ) H⁻¹ = H⁻¹ + (1/g) H⁻¹ M H⁻¹, M = Σ w² m J Jᵀ (White 1980). 1/g is estimated from the
+    stamp's own excess χ²: E[χ²] = N − p + (1/g)(Σ w m − tr(H⁻¹M)), so 1/ĝ = excess / that factor (the σ
+    written uses it, at least 0; a frame pools every stamp's, opnav.image.fitting.ObjectFits.pool_photon_noise).
+    Scaling H⁻¹ by χ²/dof instead (the uniform-noise assumption) puts the excess where the position carries no
+    information and left the σ of bright stars 1.3–3× too small (a star's core, where photon noise is, is
+    also where its position is measured).
+    """
+    if gain > 0:
+        return max(1.0, chi2 / max(used - n_par, 1.0)), np.nan, np.nan
+    trace = 0.0
+    for a in range(n_par):
+        for b in range(n_par):
+            trace += inverse[a, b] * photon[b, a]
+    return 1.0, chi2 - (used - n_par), signal - trace
 
 
 @njit(cache=True, error_model="numpy")
@@ -210,8 +264,7 @@ def fit_one(data, weight_mask, bg_var, row0, col0, x0, y0, flux0, sigma0, gain, 
             group_out):
     """Fit K = len(x0) Gaussians to one (h, w) stamp whose upper-left pixel is numpy [row0, col0].
 
-    Writes member_out (K, 6) = x, y, flux, σx, σy, σ_flux and group_out (5,) = σ_psf, background,
-    χ²_red, ok (1/0), iterations.
+    Writes member_out (K, MEMBER_COLUMNS) and group_out (GROUP_COLUMNS,) (their layouts: the constants).
     """
     h, w = data.shape
     k = x0.size
@@ -229,11 +282,12 @@ def fit_one(data, weight_mask, bg_var, row0, col0, x0, y0, flux0, sigma0, gain, 
     ex, dex, sex = np.empty((k, w)), np.empty((k, w)), np.empty((k, w))
     ey, dey, sey = np.empty((k, h)), np.empty((k, h)), np.empty((k, h))
     damped = np.empty((n_par, n_par))
+    no_photon = np.empty((0, 0))
     iterations = 0
     for _ in range(max_iterations):
         iterations += 1
         _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, normal, gradient, jac, ex, dex,
-                          sex, ey, dey, sey)
+                          sex, ey, dey, sey, no_photon)
         damped[:, :] = normal
         for p in range(n_par):
             damped[p, p] = normal[p, p] * (1.0 + 1e-3) if normal[p, p] > 0 else 1.0
@@ -257,16 +311,23 @@ def fit_one(data, weight_mask, bg_var, row0, col0, x0, y0, flux0, sigma0, gain, 
             largest_relative = max(largest_relative, abs(step[p]) / max(params[p], 1e-6))
         if largest_move <= CONVERGED_STEP and largest_relative <= CONVERGED_STEP:
             break
-    chi2, used = _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, normal, gradient, jac,
-                                   ex, dex, sex, ey, dey, sey)
+    photon = np.empty((n_par, n_par)) if gain <= 0 else no_photon
+    chi2, used, signal = _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, normal, gradient,
+                                           jac, ex, dex, sex, ey, dey, sey, photon)
     dof = max(used - n_par, 1.0)
     chi2_red = chi2 / dof
-    scale = max(1.0, chi2_red)
     for p in range(n_par):
         damped[p, :] = normal[p, :]
         damped[p, p] = normal[p, p] * (1.0 + 1e-12)
     low = _cholesky(damped)
+    inverse = np.empty((n_par, n_par))  # H⁻¹, H = JᵀWJ
     unit = np.zeros(n_par)
+    for p in range(n_par):
+        unit[:] = 0.0
+        unit[p] = 1.0
+        inverse[:, p] = _cholesky_solve(low, unit)
+    scale, excess, factor = _covariance_model(inverse, photon, chi2, used, signal, n_par, gain)
+    inv_gain = excess / factor if factor > 0.0 else 0.0
     finite = True
     for p in range(n_par):
         finite = finite and math.isfinite(params[p])
@@ -274,9 +335,16 @@ def fit_one(data, weight_mask, bg_var, row0, col0, x0, y0, flux0, sigma0, gain, 
         member_out[s, 0], member_out[s, 1], member_out[s, 2] = params[s], params[k + s], params[2 * k + s]
         for column in range(3, 6):  # σ of x, y, flux: parameters s, k + s, 2k + s
             p = (column - 3) * k + s
-            unit[:] = 0.0
-            unit[p] = 1.0
-            variance = _cholesky_solve(low, unit)[p] * scale
+            variance = inverse[p, p] * scale
+            extra = np.nan
+            if gain <= 0:  # the photon part (H⁻¹ M H⁻¹)_pp per unit 1/g
+                extra = 0.0
+                for a in range(n_par):
+                    for b in range(n_par):
+                        extra += inverse[p, a] * photon[a, b] * inverse[b, p]
+                variance += max(inv_gain, 0.0) * extra
+            member_out[s, column + 3] = inverse[p, p] if gain <= 0 else np.nan
+            member_out[s, column + 6] = extra
             member_out[s, column] = math.sqrt(variance) if variance > 0 else np.nan
             finite = finite and math.isfinite(member_out[s, column])
         inside = (col0 <= params[s] <= col0 + w) and (row0 <= params[k + s] <= row0 + h)
@@ -284,14 +352,15 @@ def fit_one(data, weight_mask, bg_var, row0, col0, x0, y0, flux0, sigma0, gain, 
     group_out[0], group_out[1], group_out[2] = params[3 * k], params[3 * k + 1], chi2_red
     group_out[3] = 1.0 if (finite and used - n_par > 1) else 0.0
     group_out[4] = iterations
+    group_out[5], group_out[6] = chi2 - (used - n_par), factor
 
 
 @njit(cache=True, error_model="numpy")
 def _fit_stamps(stamps, valid, noise_var, row0, col0, x0, y0, flux0, sigma0, k, gain, max_iterations):
     """fit_one over N stamps of K sources (x0, y0, flux0 flattened (N·K,))."""
     n = stamps.shape[0]
-    members = np.empty((n * k, 6))
-    groups = np.empty((n, 5))
+    members = np.empty((n * k, MEMBER_COLUMNS))
+    groups = np.empty((n, GROUP_COLUMNS))
     for i in range(n):
         bg_var = np.maximum(noise_var[i], 1e-12)
         data = np.where(valid[i], stamps[i], 0.0)
@@ -311,13 +380,13 @@ def fit_in_frame(residual, rms_grid, grid_step, usable, use_usable, labels, gain
     replaced by the sum of the box's positive pixels; with ``wing_member[g]`` ≥ 0 that member's first
     guess (a saturated core) is replaced by the centre of mass of the box's positive usable pixels
     (the PSF wings). The background noise σ is bilinear on ``rms_grid`` (a coarse grid of ``grid_step`` px).
-    x0 and y0 are updated in place with the guesses used. Returns the (members, 6)
-    and (groups, 5) arrays of :func:`fit_one`.
+    x0 and y0 are updated in place with the guesses used. Returns the (members, MEMBER_COLUMNS)
+    and (groups, GROUP_COLUMNS) arrays of :func:`fit_one`.
     """
     height, width = residual.shape
     n_groups = group_comp.size
-    members = np.empty((x0.size, 6))
-    groups = np.empty((n_groups, 5))
+    members = np.empty((x0.size, MEMBER_COLUMNS))
+    groups = np.empty((n_groups, GROUP_COLUMNS))
     for g in range(n_groups):
         r0, c0, h, w = bbox[g, 0], bbox[g, 1], bbox[g, 2], bbox[g, 3]
         data = np.zeros((h, w))

@@ -274,10 +274,16 @@ def _fit_all(opts: DetectionOptions, seg, residual, background, valid, saturated
             sigma0 = sigma_fit
     rest = good.copy()
     rest[batch] = False
+    isolated = batch
     flux0 = np.maximum(com.flux * np.where(is_saturated, 2.0, 1.0), 1.0)
     fit_regions(frame, np.flatnonzero(rest), seg.component, seg.peak_row, seg.peak_col,
                 (com.row_min, com.row_max, com.col_min, com.col_max), flux0, radius, sigma0, opts.gain_e_per_dn,
                 opts.max_iterations, fits)
+    if opts.gain_e_per_dn is None:
+        inv_gain = fits.pool_photon_noise(isolated)
+        if inv_gain is not None:
+            log.info("detect: no gain given; photon noise of the frame's fits: gain %.3g e-/DN",
+                     1.0 / inv_gain if inv_gain > 0 else float("inf"))
     return fits
 
 

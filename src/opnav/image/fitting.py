@@ -15,11 +15,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from opnav.image.centroid import SIGMA_BOUNDS_PX, GaussFit, fit_in_frame, gauss_fit_from_arrays
+from opnav.image.centroid import MEMBER_COLUMNS, SIGMA_BOUNDS_PX, GaussFit, fit_in_frame, gauss_fit_from_arrays
 
 MAX_SHIFT_PX = 2.0
 """Largest distance, px, an isolated object's fitted centre may lie from its first guess (3×3 centre of
 mass of its peak); beyond it the fit is taken as failed."""
+POOL_OUTLIER_FACTOR = 5.0
+"""Stamps whose own photon-noise estimate exceeds this many times the typical one stay out of the frame's pooled
+estimate (:meth:`ObjectFits.pool_photon_noise`)."""
 MAX_REGION_PX = 96
 """Largest side of a region fitted as one stamp, px; larger objects get no PSF fit (extended)."""
 
@@ -52,18 +55,57 @@ class ObjectFits:
     sigma_flux: np.ndarray
     psf_sigma_px: np.ndarray
     ok: np.ndarray
+    variance_parts: np.ndarray
+    """(n, 6) background and photon parts of the variances of x, y, flux (GaussFit.variance_parts)."""
+    excess_chi2: np.ndarray
+    """Excess χ² of the object's stamp (shared by a blend's members)."""
+    photon_factor: np.ndarray
+    """Photon factor of the object's stamp (GaussFit.photon_factor)."""
 
     @classmethod
     def empty(cls, n: int) -> ObjectFits:
         nan = np.full(n, np.nan)
-        return cls(*(nan.copy() for _ in range(7)), ok=np.zeros(n, dtype=bool))
+        return cls(*(nan.copy() for _ in range(7)), ok=np.zeros(n, dtype=bool), variance_parts=np.full((n, 6), np.nan),
+                   excess_chi2=nan.copy(), photon_factor=nan.copy())
 
     def store(self, index: np.ndarray, fit: GaussFit, members_per_group: np.ndarray) -> None:
         """Copy the fit's members (groups of ``members_per_group`` each, flattened) into objects ``index``."""
         for name in ("x_px", "y_px", "sigma_x_px", "sigma_y_px", "flux", "sigma_flux"):
             getattr(self, name)[index] = getattr(fit, name).ravel()
-        self.psf_sigma_px[index] = np.repeat(fit.psf_sigma_px, members_per_group)
-        self.ok[index] = np.repeat(fit.ok, members_per_group)
+        self.variance_parts[index] = fit.variance_parts.reshape(-1, 6)
+        for name in ("psf_sigma_px", "ok", "excess_chi2", "photon_factor"):
+            getattr(self, name)[index] = np.repeat(getattr(fit, name), members_per_group)
+
+    def pool_photon_noise(self, stamps: np.ndarray) -> float | None:
+        """Without a gain: the σ of every fit from the photon noise of the whole frame (1/ĝ pooled over the
+        isolated fits ``stamps``; opnav.image.centroid._covariance_model); returns 1/ĝ, DN/e⁻ (None when nothing
+        was fitted without a gain).
+
+        One stamp's excess χ² is a noisy measure of its photon noise (a PSF of σ ≈ 0.7 px puts it in a few
+        pixels, and a negative excess would leave a bright star with the background's σ alone); the frame has one
+        gain, which all its stars measure together: 1/ĝ = Σ excess / Σ factor over the stamps whose own estimate
+        is at most POOL_OUTLIER_FACTOR × the median of the brighter half's (a star saturated at a level the
+        options do not state, a blend, a misshapen PSF would otherwise set the frame's gain); such a stamp keeps
+        its own, larger, estimate. Measured on rendered frames (opnav.simulate, gain 3 e⁻/DN, PSF σ 0.7–1.5 px,
+        8 frames each, isolated stars): 1/ĝ 0.23–0.48 for 0.33, and the RMS of centroid error / reported σ
+        0.89–1.08 in every SNR bin from 5 to > 500 (1.15–3.3 with the χ²-scaled covariance).
+        """
+        good = stamps[self.ok[stamps] & np.isfinite(self.photon_factor[stamps]) & (self.photon_factor[stamps] > 0)]
+        if good.size == 0:
+            return None
+        excess, factor = self.excess_chi2[good], self.photon_factor[good]
+        each = excess / factor
+        typical = max(float(np.median(each[factor >= np.median(factor)])), 1e-12)
+        usual = each <= POOL_OUTLIER_FACTOR * typical  # not saturated, blended or misshapen
+        pooled = max(float(excess[usual].sum() / factor[usual].sum()), 0.0)
+        fitted = np.flatnonzero(np.isfinite(self.variance_parts[:, 0]))
+        own = np.where(self.photon_factor[fitted] > 0, self.excess_chi2[fitted] / self.photon_factor[fitted], 0.0)
+        inv_gain = np.where(own > POOL_OUTLIER_FACTOR * typical, own, pooled)
+        parts = self.variance_parts[fitted]
+        for column, name in enumerate(("sigma_x_px", "sigma_y_px", "sigma_flux")):
+            variance = parts[:, column] + inv_gain * parts[:, column + 3]
+            getattr(self, name)[fitted] = np.sqrt(np.where(variance > 0, variance, np.nan))
+        return pooled
 
 
 def first_guess_xy(residual: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -149,7 +191,7 @@ def _fit(frame, offsets, comps, bbox, wing_member, x0, y0, flux0, sigma0, gain, 
                                    comps.astype(np.int64), bbox.astype(np.int64), wing_member.astype(np.int64), x0,
                                    y0, flux0, sigma0.astype(np.float64), int(max_iterations))
     n = x0.size
-    return gauss_fit_from_arrays(members.reshape(n, 1, 6), groups)
+    return gauss_fit_from_arrays(members.reshape(n, 1, MEMBER_COLUMNS), groups)
 
 
 def _sanity(fit: GaussFit, x0: np.ndarray, y0: np.ndarray, max_shift_px: np.ndarray,
