@@ -194,3 +194,21 @@ def final_outputs():
 wildcard_constraints:
     imageset="[A-Za-z0-9_]+",
     image="[A-Za-z0-9_.-]+",
+
+
+# Tycho-2 sets (`star_catalog: {kind: tycho2}`): rule fetch_tycho2 in fetch.smk.
+TYCHO2_SETS = [name for name, imageset in IMAGESETS.items() if "tycho2" in imageset.spec["star_catalog"]]
+
+
+def star_catalog_files(name):
+    """The fetched Tycho-2 table star ID of set `name` waits for when online; nothing otherwise."""
+    if name in TYCHO2_SETS and not config["offline"]:
+        return [f"resources/catalogs/tycho2/{name}.parquet"]
+    return []
+
+
+def tycho2_pointing_files(wildcards):
+    """A fetched set's frame metadata (header pointing: the centre of each field's cone)."""
+    if IMAGESETS[wildcards.imageset].source == "pds":
+        return [f"resources/{wildcards.imageset}/images/{image}.json" for image in image_ids(wildcards.imageset)]
+    return []

@@ -125,23 +125,7 @@ if PDS_SETS and not config["offline"]:
 # Tycho-2 for `star_catalog: {kind: tycho2}` sets (docs/fetching.md): one VizieR cone search per field, merged
 # into resources/catalogs/tycho2/{imageset}.parquet (provenance sidecar). Offline no rule exists and the set
 # reads its fetched file if verified, else its bundled `extract` (opnav.catalog.resolve_star_catalog).
-TYCHO2_SETS = [name for name, imageset in IMAGESETS.items() if "tycho2" in imageset.spec["star_catalog"]]
-
-
-def star_catalog_files(name):
-    """The fetched Tycho-2 table star ID of set `name` waits for when online; nothing otherwise."""
-    if name in TYCHO2_SETS and not config["offline"]:
-        return [f"resources/catalogs/tycho2/{name}.parquet"]
-    return []
-
-
-def tycho2_pointing_files(wildcards):
-    """A fetched set's frame metadata (header pointing: the centre of each field's cone)."""
-    if IMAGESETS[wildcards.imageset].source == "pds":
-        return [f"resources/{wildcards.imageset}/images/{image}.json" for image in image_ids(wildcards.imageset)]
-    return []
-
-
+# TYCHO2_SETS and the input functions live in common.smk.
 if TYCHO2_SETS and not config["offline"]:
 
     localrules:
