@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 
 from opnav.camera import CameraModelError, PinholeCamera
 from opnav.errors import InputError
+from opnav.starid.frame_kernels import pinhole_directions, usable_centroids
 from opnav.starid.options import StarIdOptions
 from opnav.starid.verify import Detections
 
@@ -25,10 +26,6 @@ def _numeric(column: pd.Series) -> NDArray[np.float64]:
         return pd.to_numeric(column, errors="coerce").to_numpy(float)
 
 
-_DETECTION_COLUMNS = ("x_px", "y_px", "sigma_x_px", "sigma_y_px", "flux", "det_id", "extended", "flag")
-"""The detections columns star identification reads."""
-
-
 def prepare_detections(detections: pd.DataFrame, camera: PinholeCamera, options: StarIdOptions) -> Detections:
     """Usable detections of a ``detections`` table, brightest first (:func:`prepare_centroids`); rows whose
     ``flag`` (opnav.image) is not ``ok`` are left out like ``extended`` ones."""
@@ -38,42 +35,20 @@ def prepare_detections(detections: pd.DataFrame, camera: PinholeCamera, options:
     missing = [c for c in ("x_px", "y_px") if c not in present]
     if missing:
         raise InputError(f"detections lack column(s) {missing}")
-    columns = {c: detections[c] for c in _DETECTION_COLUMNS if c in present}  # each column used, once
+    # each column read once (a pandas column access costs tens of µs; the solve itself about a millisecond)
     sigma = None
-    if "sigma_x_px" in columns and "sigma_y_px" in columns:
-        sigma = 0.5 * (_numeric(columns["sigma_x_px"]) + _numeric(columns["sigma_y_px"]))
-    extended = columns["extended"].fillna(False).to_numpy(dtype=bool) if "extended" in columns else None
-    # opnav.image with keep_flagged: hot pixels and cosmic rays are not stars
-    flagged = (columns["flag"] != "ok").to_numpy(dtype=bool) if "flag" in columns else None
-    det_id = columns["det_id"].to_numpy() if "det_id" in columns else None
-    return prepare_centroids(_numeric(columns["x_px"]), _numeric(columns["y_px"]), camera, options, sigma_px=sigma,
-                             brightness=_numeric(columns["flux"]) if "flux" in columns else None,
+    if "sigma_x_px" in present and "sigma_y_px" in present:
+        sigma = 0.5 * (_numeric(detections["sigma_x_px"]) + _numeric(detections["sigma_y_px"]))
+    extended = None
+    if "extended" in present:
+        column = detections["extended"]
+        extended = (column.to_numpy() if column.dtype == bool else column.fillna(False).to_numpy(dtype=bool))
+    # opnav.image with keep_flagged: hot pixels and cosmic rays are not stars (a missing flag is not "ok")
+    flagged = detections["flag"].to_numpy(dtype=object) != "ok" if "flag" in present else None
+    det_id = detections["det_id"].to_numpy() if "det_id" in present else None
+    return prepare_centroids(_numeric(detections["x_px"]), _numeric(detections["y_px"]), camera, options,
+                             sigma_px=sigma, brightness=_numeric(detections["flux"]) if "flux" in present else None,
                              extended=extended, det_id=det_id, excluded=flagged)
-
-
-def usable_centroids(x: NDArray, y: NDArray, sigma_px: NDArray, brightness: NDArray, excluded: NDArray,
-                     width_px: float, height_px: float, default_sigma_px: float, sigma_floor_px: float,
-                     pixel_scale_rad: float, catalog_sigma_rad: float):
-    """The usable centroids, brightest first, with their errors (:func:`prepare_centroids`).
-
-    Usable: finite, inside the image (0 ≤ x ≤ width, 0 ≤ y ≤ height, pixels) and not ``excluded``. Sorted by
-    ``brightness`` (descending, stable; NaN last). ``sigma_px`` (per axis, pixels) replaced by
-    ``default_sigma_px`` where not finite and positive, then combined with the floor in quadrature; the
-    direction σ (radians) adds the catalog σ in quadrature to σ_px · ``pixel_scale_rad``. Returns (rows of the
-    input, x, y, σ_px, σ_rad, number of non-finite centroids).
-    """
-    finite = np.isfinite(x) & np.isfinite(y)
-    with np.errstate(invalid="ignore"):
-        usable = finite & (x >= 0.0) & (x <= width_px) & (y >= 0.0) & (y <= height_px) & ~excluded
-    rows = np.flatnonzero(usable)
-    key = np.where(np.isfinite(brightness[rows]), -brightness[rows], np.inf)
-    rows = rows[np.argsort(key, kind="stable")]
-    s = sigma_px[rows]
-    with np.errstate(invalid="ignore"):
-        s = np.where(np.isfinite(s) & (s > 0.0), s, default_sigma_px)
-    total = np.sqrt(s * s + sigma_floor_px**2)
-    return (rows, x[rows], y[rows], total, np.sqrt((total * pixel_scale_rad) ** 2 + catalog_sigma_rad**2),
-            int(np.count_nonzero(~finite)))
 
 
 def prepare_centroids(x_px: NDArray, y_px: NDArray, camera: PinholeCamera, options: StarIdOptions,
@@ -97,21 +72,26 @@ def prepare_centroids(x_px: NDArray, y_px: NDArray, camera: PinholeCamera, optio
         if value is not None and np.shape(value) != (n,):
             raise InputError(f"centroids: {name} has shape {np.shape(value)}, x_px has ({n},)")
     flagged = np.ascontiguousarray(extended, dtype=bool) if extended is not None else np.zeros(n, dtype=bool)
-    left_out = np.asarray(excluded, dtype=bool) if excluded is not None else np.zeros(n, dtype=bool)
+    left_out = np.ascontiguousarray(excluded, dtype=bool) if excluded is not None else np.zeros(n, dtype=bool)
     level = (np.ascontiguousarray(brightness, dtype=float) if brightness is not None
              else -np.arange(n, dtype=float))  # none given: the input order, first brightest
     sigma = (np.ascontiguousarray(sigma_px, dtype=float) if sigma_px is not None
              else np.full(n, options.centroid_sigma_px))
     rows, x, y, sigma_px_total, sigma_rad, n_bad = usable_centroids(
-        x, y, sigma, level, left_out, float(camera.width_px), float(camera.height_px), options.centroid_sigma_px,
-        options.centroid_sigma_floor_px, camera.pixel_scale_rad, math.radians(options.catalog_sigma_arcsec / 3600.0))
+        x, y, sigma, level, left_out, float(camera.width_px), float(camera.height_px),
+        float(options.centroid_sigma_px), float(options.centroid_sigma_floor_px), float(camera.pixel_scale_rad),
+        math.radians(options.catalog_sigma_arcsec / 3600.0))
     if n_bad:
         log.warning("%d detection(s) with NaN or infinite centroids ignored", n_bad)
     ids = np.asarray(det_id)[rows].astype(np.int64) if det_id is not None else rows
-    try:
-        vectors = camera.pixel_to_uvw(x, y)
-    except CameraModelError as error:
-        raise InputError(f"detections: {error}") from None
+    if camera.distortion.is_identity:
+        vectors = pinhole_directions(x, y, float(camera.focal_x_px), float(camera.focal_y_px),
+                                     float(camera.center_x_px), float(camera.center_y_px))
+    else:
+        try:
+            vectors = camera.pixel_to_uvw(x, y)
+        except CameraModelError as error:
+            raise InputError(f"detections: {error}") from None
     catalog_px = math.radians(options.catalog_sigma_arcsec / 3600.0) / camera.pixel_scale_rad
     return Detections(rows, ids, x, y, sigma_px_total, vectors, sigma_rad, flagged[rows],
                       sigma_px_total**2 + catalog_px**2)

@@ -47,6 +47,7 @@ from opnav.camera import PinholeCamera
 from opnav.catalog import StarCatalog
 from opnav.errors import NoSolutionError
 from opnav.starid.database import PatternDatabase
+from opnav.starid.frame_kernels import trial_vectors
 from opnav.starid.kernels import search_patterns
 from opnav.starid.options import StarIdOptions
 from opnav.starid.verify import CameraPrior, Detections, Verification, corner_radius2, verify_candidate
@@ -133,19 +134,6 @@ def trial_scales(camera: PinholeCamera, window: tuple[float, float]) -> tuple[Tr
     return tuple(trials[::-1])
 
 
-def _trial_vectors(detections: Detections, rows: NDArray[np.int64], scale: float,
-                   model_sigma_rad: float) -> tuple[NDArray, NDArray]:
-    """The directions of detections ``rows`` at plate scale ``scale`` and the σ (rad) the pattern tolerances
-    use: each detection's, with the systematic ``model_sigma_rad`` (the camera model's error, before any refit)
-    in quadrature."""
-    v = detections.vectors_uvw[rows]
-    vectors = np.empty((len(rows), 3))
-    vectors[:, 0] = 1.0
-    vectors[:, 1:] = v[:, 1:] / v[:, :1] / scale
-    vectors /= np.sqrt((vectors * vectors).sum(axis=1))[:, None]
-    return vectors, np.sqrt(detections.sigma_rad[rows] ** 2 + model_sigma_rad**2) / scale
-
-
 def pattern_passes(detections: Detections, options: StarIdOptions) -> list[NDArray[np.int64]]:
     """The detections patterns are formed from, pass by pass (positions, brightest first, at most
     ``max_pattern_detections``): those not flagged extended, then all (``exclude_extended``)."""
@@ -170,7 +158,7 @@ def solve_lost_in_space(detections: Detections, camera: PinholeCamera, databases
                               "lost in space is impossible; give an a-priori attitude (tracking mode)")
     if len(detections) < 4:
         raise NoSolutionError(f"lost-in-space needs at least 4 usable detections, got {len(detections)}")
-    model_sigma_rad = options.model_sigma_px * camera.pixel_scale_rad
+    model_sigma_rad = float(options.model_sigma_px * camera.pixel_scale_rad)
     trials = trial_scales(camera, prior.scale_window)
     count = _Count()
     for rows in pattern_passes(detections, options):
@@ -207,7 +195,10 @@ def _search(rows: NDArray[np.int64], detections: Detections, camera: PinholeCame
     all_quads = quads_of(n_use)
     searches = []
     for trial in trials:
-        vectors, sigma_rad = _trial_vectors(detections, rows, trial.scale, model_sigma_rad)
+        # directions at the trial scale; the pattern tolerances take each detection's σ and the camera model's
+        # error before any refit (model_sigma_rad) in quadrature
+        vectors, sigma_rad = trial_vectors(detections.vectors_uvw, detections.sigma_rad, rows, trial.scale,
+                                           model_sigma_rad)
         wide, narrow = trial.narrow_fov_deg
         for db in databases:
             lo, hi = db.fov_range_deg

@@ -56,6 +56,8 @@ from opnav.catalog import StarCatalog
 from opnav.errors import InputError
 from opnav.starid.camera_fit import (CAMERA_FIELDS, FIT_OK, N_PARAMS, P_A1, P_A2, P_CX, P_CY, P_SCALE,
                                      verify_model)
+from opnav.starid.frame_kernels import EDGE_OK
+from opnav.starid.frame_kernels import edge_fov as edge_fov_kernel
 from opnav.starid.options import StarIdOptions
 
 log = logging.getLogger(__name__)
@@ -301,58 +303,31 @@ def solved_camera(camera: PinholeCamera, theta: NDArray[np.float64]) -> PinholeC
                          BrownConrady(theta[P_A1] / rc2, theta[P_A2] / rc2**2, d.k3, d.p1, d.p2))
 
 
-def _radial_inverse(xd: float, k1: float, k2: float, k3: float) -> tuple[float, float]:
-    """x with x·(1 + k₁x² + k₂x⁴ + k₃x⁶) = xd (Newton, started from the first-order inverse) and the derivative
-    of that map at x."""
-    if not (k1 or k2 or k3):
-        return xd, 1.0
-    x2 = xd * xd
-    x = xd * (1.0 - x2 * (k1 + x2 * k2))
-    for _ in range(30):
-        x2 = x * x
-        slope = 1.0 + x2 * (3.0 * k1 + x2 * (5.0 * k2 + 7.0 * k3 * x2))
-        if not slope > 0.0:
-            raise DistortionInversionError("the radial distortion folds over inside the image")
-        step = (x * (1.0 + x2 * (k1 + x2 * (k2 + x2 * k3))) - xd) / slope
-        x -= step
-        if abs(step) < 1e-14 * abs(xd):
-            break
-    x2 = x * x
-    return x, 1.0 + x2 * (3.0 * k1 + x2 * (5.0 * k2 + 7.0 * k3 * x2))
-
-
-def edge_fov(camera: PinholeCamera, rc2: float, axis: int,
-             with_gradient: bool = True) -> tuple[float, NDArray[np.float64] | None]:
+def edge_fov(camera: PinholeCamera, rc2: float, axis: int) -> tuple[float, NDArray[np.float64]]:
     """Full field of view edge to edge through the principal point along x (0) or y (1), radial distortion
-    included (tangential terms neglected), degrees, and (``with_gradient``) its gradient in θ (ln g, a₁, a₂, δc)."""
-    focal = camera.focal_x_px if axis == 0 else camera.focal_y_px
-    centre = camera.center_x_px if axis == 0 else camera.center_y_px
-    size = camera.width_px if axis == 0 else camera.height_px
+    included (tangential terms neglected), degrees, and its gradient in θ (ln g, a₁, a₂, δc; opnav.starid.camera_fit)
+    (the compiled opnav.starid.frame_kernels.edge_fov); raises :class:`DistortionInversionError` where the radial
+    model folds over inside the image."""
     d = camera.distortion
-    total = 0.0
-    g_scale = g_a1 = g_a2 = g_centre = 0.0
-    for edge, sign in ((size - centre, 1.0), (centre, -1.0)):
-        xd = edge / focal
-        x, slope = _radial_inverse(xd, d.k1, d.k2, d.k3)
-        total += math.atan(x)
-        if with_gradient:
-            scale = 1.0 / ((1.0 + x * x) * slope)  # dθ/dxd at fixed distortion, dθ/d(−∂D) otherwise
-            g_scale -= xd * scale
-            g_a1 -= x**3 / rc2 * scale
-            g_a2 -= x**5 / rc2**2 * scale
-            g_centre -= sign / focal * scale
-    if not with_gradient:
-        return math.degrees(total), None
+    if axis == 0:
+        focal, centre, size = camera.focal_x_px, camera.center_x_px, camera.width_px
+    else:
+        focal, centre, size = camera.focal_y_px, camera.center_y_px, camera.height_px
+    partial = np.empty(4)
+    fov, status = edge_fov_kernel(float(focal), float(centre), float(size), float(d.k1), float(d.k2), float(d.k3),
+                                  float(rc2), partial)
+    if status != EDGE_OK:
+        raise DistortionInversionError("the radial distortion folds over inside the image")
     gradient = np.zeros(N_PARAMS)
-    gradient[P_SCALE], gradient[P_A1], gradient[P_A2] = g_scale, g_a1, g_a2
-    gradient[P_CX if axis == 0 else P_CY] = g_centre
-    return math.degrees(total), np.degrees(gradient)
+    gradient[P_SCALE], gradient[P_A1], gradient[P_A2] = partial[0], partial[1], partial[2]
+    gradient[P_CX if axis == 0 else P_CY] = partial[3]
+    return fov, gradient
 
 
 @functools.lru_cache(maxsize=64)
 def edge_fov_x_deg(camera: PinholeCamera) -> float:
     """Horizontal :func:`edge_fov` of ``camera``, degrees (memoized per camera)."""
-    return edge_fov(camera, corner_radius2(camera), 0, with_gradient=False)[0]
+    return edge_fov(camera, corner_radius2(camera), 0)[0]
 
 
 def _camera_solution(camera: PinholeCamera, theta, covariance, system_variance, residuals,
@@ -361,7 +336,7 @@ def _camera_solution(camera: PinholeCamera, theta, covariance, system_variance, 
     rc2 = corner_radius2(camera)
     sd = np.sqrt(np.maximum(covariance.diagonal(), 0.0)).tolist()
     fov_x, gradient = edge_fov(fitted, rc2, 0)
-    fov_y, _ = edge_fov(fitted, rc2, 1, with_gradient=False)
+    fov_y, _ = edge_fov(fitted, rc2, 1)
     fov_sigma = math.sqrt(max(float(gradient @ covariance @ gradient), 0.0))
     return CameraSolution(
         fitted, fov_x, fov_sigma, fov_y, fitted.focal_x_px, fitted.focal_x_px * sd[P_SCALE],

@@ -1,6 +1,6 @@
 """The compiled star-ID loops: compiled once per installation, with a message while it happens.
 
-numba compiles opnav.starid.kernels, opnav.starid.camera_fit and
+numba compiles opnav.starid.kernels, opnav.starid.camera_fit, opnav.starid.frame_kernels and
 opnav.wahba_core on first use and caches the machine code on disk
 (``cache=True``: in each package's ``__pycache__``, or numba's user cache
 directory when that is not writable; ``NUMBA_CACHE_DIR`` moves it). The first
@@ -30,8 +30,9 @@ log = logging.getLogger(__name__)
 
 
 def _dispatchers() -> list:
-    from opnav.starid import camera_fit, kernels
-    return [kernels.search_patterns, camera_fit.verify_model]
+    from opnav.starid import camera_fit, frame_kernels, kernels
+    return [kernels.search_patterns, camera_fit.verify_model, frame_kernels.usable_centroids,
+            frame_kernels.pinhole_directions, frame_kernels.trial_vectors, frame_kernels.edge_fov]
 
 
 def missing_caches() -> list[str]:
