@@ -1,9 +1,10 @@
 """Real frames, side by side (``bench_starid.py --realframes DIR``): opnav, tetra3rs and cedar-solve on a folder of
 real night-sky frames with a ``reference.csv`` (image, width, height, ra_deg, dec_deg, fov_x_deg, peers_agree_arcsec).
 
-Per frame, interleaved: opnav (opnav.image.detect with its defaults, then opnav.starid.identify_stars with library
-defaults) and tetra3rs (its ``extract_centroids``, one thread, then ``solve_from_centroids``), each with its own
-extractor; then tetra3rs and opnav on opnav's centroid list. cedar-solve runs in its own virtual environment
+Per frame, interleaved: opnav (opnav.image.detect with ``DetectionOptions.star_id()``, as ``opnav starid`` detects
+a frame, then opnav.starid.identify_centroids on the detections' arrays with library defaults, and beside it
+identify_stars on the table) and tetra3rs (its ``extract_centroids``, one thread, then ``solve_from_centroids``),
+each with its own extractor; then tetra3rs and opnav on opnav's centroid list. cedar-solve runs in its own virtual environment
 (benchmarks/.venv-cedar) on the same images with its own ``get_centroids_from_image``, and on opnav's lists. Every
 solver gets the reference field of view with its library's default tolerance ("exact"); opnav then also runs
 with the field of view 5 % high and 5 % low (tolerance 5 %) and with none at all (a 3–30° search), and the peers
@@ -88,20 +89,36 @@ OPNAV_CASES = {"exact": (1.0, {}), "+5%": (1.05, {"fov_tolerance_frac": 0.05}),
 
 
 def opnav_detect(pixels):
-    from opnav.image import detect
+    """opnav's detection for star ID (``DetectionOptions.star_id()``, as ``opnav starid`` runs it on a frame)."""
+    from opnav.image import DetectionOptions, detect
     start = time.process_time()
-    detections = detect(pixels)
+    detections = detect(pixels, options=DetectionOptions.star_id())
     return detections, time.process_time() - start
 
 
-def opnav_solve(frame: Frame, detections, case: str) -> Outcome:
-    from opnav.starid import identify_stars
+def centroid_arrays(detections) -> dict:
+    """The detections table as the arrays :func:`opnav.starid.identify_centroids` takes (made outside the timing,
+    as tetra3rs's centroids are made into its array outside its timing)."""
+    return {"x_px": detections["x_px"].to_numpy(float), "y_px": detections["y_px"].to_numpy(float),
+            "sigma_px": (0.5 * (detections["sigma_x_px"] + detections["sigma_y_px"])).to_numpy(float),
+            "brightness": detections["flux"].to_numpy(float), "extended": detections["extended"].to_numpy(bool)}
+
+
+def opnav_solve(frame: Frame, detections, case: str, api: str = "centroids") -> Outcome:
+    """``api="centroids"``: opnav.starid.identify_centroids on the detections' arrays (centroids in, attitude and
+    matched stars out, as the peers are timed); ``"table"``: identify_stars (detections table in, stars table
+    out)."""
+    from opnav.starid import identify_centroids, identify_stars
     factor, options = OPNAV_CASES[case]
     row = frame.row
     camera = camera_for(row, row["fov_x_deg"] * factor if factor else 15.0)
+    arrays = centroid_arrays(detections) if api == "centroids" else None
     start = time.process_time()
     try:
-        _, attitude = identify_stars(detections, camera, epoch_utc=EPOCH_UTC, **options)
+        if api == "centroids":
+            attitude = identify_centroids(camera=camera, epoch_utc=EPOCH_UTC, **arrays, **options).attitude
+        else:
+            _, attitude = identify_stars(detections, camera, epoch_utc=EPOCH_UTC, **options)
     except NoSolutionError:
         return Outcome(solve_s=time.process_time() - start)
     elapsed = time.process_time() - start
@@ -265,14 +282,18 @@ def run(folder: Path, repeat: int, use_tetra3rs: bool, use_cedar: bool, cedar_py
     from opnav.starid.warmup import ensure_compiled
     ensure_compiled()
     lists = {}
-    ratios = []
+    ratios, table_ratios, table_solve = [], [], []
     for f in frames:
-        det_times, solve_times, tetra_totals = [], [], []
+        det_times, solve_times, table_times, tetra_totals = [], [], [], []
         for _ in range(repeat):  # interleaved: opnav, then tetra3rs, on the same frame
             detections, t_det = opnav_detect(f.pixels)
             outcome = opnav_solve(f, detections, "exact")
+            table = opnav_solve(f, detections, "exact", api="table")
+            if table.status != outcome.status:
+                print(f"  {f.name}: identify_stars {table.status}, identify_centroids {outcome.status}")
             det_times.append(t_det)
             solve_times.append(outcome.solve_s)
+            table_times.append(table.solve_s)
             if use_tetra3rs:
                 points, t_ext = tetra3rs_extract(f.pixels, f.row)
                 own = tetra3rs_solve(f, tetra, points, "exact")
@@ -280,12 +301,14 @@ def run(folder: Path, repeat: int, use_tetra3rs: bool, use_cedar: bool, cedar_py
                 own.extract_s = t_ext
                 f.outcomes[("tetra3rs", "exact")] = own
         outcome.extract_s, outcome.solve_s = float(np.median(det_times)), float(np.median(solve_times))
+        table_solve.append(float(np.median(table_times)))
         f.outcomes[("opnav", "exact")] = outcome
         for case in ("+5%", "-5%", "no FOV"):
             f.outcomes[("opnav", case)] = opnav_solve(f, detections, case)
         lists[f.name] = opnav_list_for_peers(detections, f.row)
         if use_tetra3rs:
             ratios.append((outcome.extract_s + outcome.solve_s) / float(np.median(tetra_totals)))
+            table_ratios.append((outcome.extract_s + table_solve[-1]) / float(np.median(tetra_totals)))
             for case in ("+5%", "-5%", "no FOV"):
                 f.outcomes[("tetra3rs", case)] = tetra3rs_solve(f, tetra, points, case)
             f.outcomes[("tetra3rs", "list")] = tetra3rs_solve(f, tetra, lists[f.name], "exact")
@@ -293,14 +316,14 @@ def run(folder: Path, repeat: int, use_tetra3rs: bool, use_cedar: bool, cedar_py
     if use_cedar and cedar_py.exists():
         for key, value in cedar_runs(frames, lists, cedar_py, worker, bench_root, write_hip_main).items():
             next(f for f in frames if f.name == key[0]).outcomes[("cedar-solve", key[1])] = value
-    _report(frames, ratios)
+    _report(frames, ratios, table_ratios, table_solve)
 
 
 def _count(frames, solver, case, status):
     return sum(1 for f in frames if f.outcomes.get((solver, case), Outcome()).status == status)
 
 
-def _report(frames, ratios) -> None:
+def _report(frames, ratios, table_ratios, table_solve) -> None:
     solvers = [s for s in ("opnav", "tetra3rs", "cedar-solve") if any((s, "exact") in f.outcomes for f in frames)]
     n = len(frames)
     print(f"\n  | {n} real frames | " + " | ".join(solvers) + " |")
@@ -338,16 +361,18 @@ def _report(frames, ratios) -> None:
     print(f"  opnav exact: solved FOV vs reference median {np.median(fov_exact):.2f} %, max {np.max(fov_exact):.2f} %")
     det = [f.outcomes[("opnav", "exact")].extract_s for f in frames]
     sol = [f.outcomes[("opnav", "exact")].solve_s for f in frames]
-    print(f"  opnav CPU per frame: detection median {1e3 * np.median(det):.0f} ms, star ID median "
-          f"{1e3 * np.median(sol):.1f} ms (max {1e3 * np.max(sol):.0f} ms)")
+    print(f"  opnav CPU per frame: detection (DetectionOptions.star_id()) median {1e3 * np.median(det):.1f} ms, star "
+          f"ID (identify_centroids) median {1e3 * np.median(sol):.2f} ms (max {1e3 * np.max(sol):.0f} ms); "
+          f"identify_stars (table in, table out) median {1e3 * np.median(table_solve):.2f} ms")
     if ratios:
         ext = [f.outcomes[("tetra3rs", "exact")].extract_s for f in frames]
         tsol = [f.outcomes[("tetra3rs", "exact")].solve_s for f in frames]
         print(f"  tetra3rs CPU per frame (one thread): extraction median {1e3 * np.median(ext):.1f} ms, solve median "
               f"{1e3 * np.median(tsol):.1f} ms")
         print(f"  speed: opnav (extraction + solve) / tetra3rs (extraction + solve), median of per-frame ratios "
-              f"{np.median(ratios):.2f} (range {np.min(ratios):.2f}–{np.max(ratios):.2f}); star ID alone / tetra3rs "
-              f"solve alone: median {np.median(np.array(sol) / np.array(tsol)):.2f}")
+              f"{np.median(ratios):.2f} (range {np.min(ratios):.2f}–{np.max(ratios):.2f}); with identify_stars "
+              f"{np.median(table_ratios):.2f}; star ID alone / tetra3rs solve alone: median "
+              f"{np.median(np.array(sol) / np.array(tsol)):.2f}")
     if any(("cedar-solve", "exact") in f.outcomes for f in frames):
         ext = [f.outcomes[("cedar-solve", "exact")].extract_s for f in frames]
         csol = [f.outcomes[("cedar-solve", "exact")].solve_s for f in frames]

@@ -32,14 +32,14 @@ def db_dir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def frames():
-    from opnav.image import detect, read_image
+    from opnav.image import DetectionOptions, detect, read_image
 
     repo_root = Path(__file__).resolve().parent.parent
     reference = pd.read_csv(repo_root / FRAMES / "reference.csv")
     out = {}
     for _, row in reference.iterrows():
         image = read_image(repo_root / FRAMES / row["file"])
-        out[row["file"]] = (row, detect(image.pixels, image.mask))
+        out[row["file"]] = (row, detect(image.pixels, image.mask, DetectionOptions.star_id()))  # as opnav starid
     return out
 
 

@@ -28,7 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``starid`` subcommand."""
     parser = subparsers.add_parser("starid", help="identify stars (lost in space or from a prior) and solve the "
                                                   "attitude (docs/starid.md)")
-    parser.add_argument("input", help="a frame (FITS/PNG/TIFF/JPEG, detected first) or a detections Parquet table")
+    parser.add_argument("input", help="a frame (FITS/PNG/TIFF/JPEG, detected first with DetectionOptions.star_id()) "
+                                      "or a detections Parquet table")
     parser.add_argument("--camera", required=True, help="camera YAML (docs/camera.md; fov_tolerance_frac, "
                                                          "fov_search_deg allowed, docs/starid.md)")
     parser.add_argument("--fov-tolerance", type=float, metavar="FRACTION",
@@ -84,11 +85,11 @@ def _detections(path: Path) -> tuple[object, str | None, object]:
     if path.suffix.lower() not in FRAME_SUFFIXES:
         raise InputError(f"{path}: neither a frame ({', '.join(sorted(FRAME_SUFFIXES))}) nor a .parquet table")
     try:
-        from opnav.image import read_image
+        from opnav.image import DetectionOptions, read_image
         from opnav.image.run import detect_file
     except ImportError:
         raise InputError(f"{path}: frames need opnav.image, which is not installed; give a detections table") from None
-    result = detect_file(path)
+    result = detect_file(path, DetectionOptions.star_id())  # the brightest objects that can be stars (docs/image.md)
     return result.table, result.metadata.get("opnav.date_obs") or None, read_image(path).metadata.wcs
 
 

@@ -62,6 +62,8 @@ __all__ = ["Attitude", "CameraSolution", "StarIdOptions", "StarMatch", "StarIdRe
 
 _OPTION_NAMES = frozenset(f.name for f in dataclasses.fields(StarIdOptions))
 _OBJECTS = ("database", "prior_matrix", "star_catalog")
+_DEFAULT_OPTIONS = StarIdOptions()
+"""The defaults (immutable; made once, not per call)."""
 
 
 @functools.lru_cache(maxsize=256)
@@ -75,7 +77,7 @@ def resolve_options(options: dict[str, Any]) -> tuple[StarIdOptions, dict[str, A
     """The :class:`StarIdOptions` of keyword ``options`` (fields, or ``options=StarIdOptions(...)`` with fields
     replacing its values) and the loaded objects among them (``database``, ``prior_matrix``, ``star_catalog``)."""
     objects = {k: options.pop(k) for k in _OBJECTS if k in options}
-    base = options.pop("options", None) or StarIdOptions()
+    base = options.pop("options", None) or _DEFAULT_OPTIONS
     unknown = set(options) - _OPTION_NAMES
     if unknown:
         raise InputError(f"unknown star-ID option(s) {sorted(unknown)}; known: {sorted(_OPTION_NAMES)} "
@@ -130,16 +132,20 @@ class StarMatch:
 
 
 def identify_centroids(x_px: NDArray, y_px: NDArray, camera: PinholeCamera, sigma_px: NDArray | None = None,
-                       brightness: NDArray | None = None, **options: Any) -> StarMatch:
+                       brightness: NDArray | None = None, extended: NDArray | None = None,
+                       **options: Any) -> StarMatch:
     """Identify the stars among centroids given as arrays and solve the attitude (ICRF → camera).
 
     The array form of :func:`identify_stars` (same ``options``, same errors): ``x_px, y_px`` (N,)
     pixel centroids (x right, y down, origin at the upper-left corner, pixel centres at +0.5),
     ``sigma_px`` (N,) their 1-σ error per axis, ``brightness`` (N,) flux or any measure growing with
-    it (without it the input order is taken as brightest first). Returns the :class:`StarMatch`.
+    it (without it the input order is taken as brightest first), ``extended`` (N,) True for objects flagged
+    ``extended`` (resolved disks, blooming stars: patterns take them last, as :func:`identify_stars` does with a
+    detections table's ``extended`` column). Returns the :class:`StarMatch`.
     """
     opts, objects = resolve_options(dict(options))
-    prepared = prepare_centroids(x_px, y_px, camera, opts, sigma_px=sigma_px, brightness=brightness)
+    prepared = prepare_centroids(x_px, y_px, camera, opts, sigma_px=sigma_px, brightness=brightness,
+                                 extended=extended)
     return _identify(prepared, camera, opts, objects)
 
 

@@ -13,7 +13,9 @@ opnav.camera.PinholeCamera.pixel_to_uvw; a distorted camera goes through that
 method, which removes the distortion iteratively); :func:`trial_vectors` — the
 directions at a trial plate scale (opnav.starid.lost_in_space);
 :func:`edge_fov` — the edge-to-edge field of view of a fitted camera and its
-gradient (opnav.starid.verify).
+gradient (opnav.starid.verify); :func:`band_cone` — the catalog stars that may lie
+in a cone, from an index of declination bands sorted by right ascension (the
+KD-tree's ball query cost 30–100 µs a candidate, more than the compiled refit).
 
 Conventions are opnav's: pixels x right, y down, origin at the upper-left
 corner; camera frame uvw (u boresight, v left, w up); angles in radians unless
@@ -148,3 +150,51 @@ def edge_fov(focal_px, center_px, size_px, k1, k2, k3, rc2, gradient):
     for k in range(4):
         gradient[k] = np.degrees(gradient[k])
     return np.degrees(total), EDGE_OK
+
+
+@njit(cache=True, error_model="numpy")
+def band_cone(band_start, band_ra, band_star, band_width_rad, center, radius_rad):
+    """Ascending catalog positions of every star of a declination-band index (opnav.starid.resources.SkyIndex)
+    within ``radius_rad`` of the ICRF unit vector ``center``, and possibly a few more (a superset: the callers
+    keep the exact ones): the bands the cone's declinations touch, and in each the right ascensions within the
+    cone's extent, asin(sin r / cos δ₀) either side of the centre (all of them when the cone holds a pole)."""
+    n_bands = band_start.shape[0] - 1
+    dec = np.arcsin(min(1.0, max(-1.0, center[2])))
+    ra = np.arctan2(center[1], center[0]) % (2.0 * np.pi)
+    lo = max(0, int(np.floor((dec - radius_rad + 0.5 * np.pi) / band_width_rad)))
+    hi = min(n_bands - 1, int(np.floor((dec + radius_rad + 0.5 * np.pi) / band_width_rad)))
+    whole = abs(dec) + radius_rad >= 0.5 * np.pi - 1e-9
+    half = np.pi
+    if not whole:
+        half = np.arcsin(min(1.0, np.sin(radius_rad) / np.cos(dec))) + 1e-9
+        whole = half >= np.pi
+    total = 0
+    for b in range(lo, hi + 1):
+        total += band_start[b + 1] - band_start[b]
+    out = np.empty(total, np.int64)
+    n = 0
+    for b in range(lo, hi + 1):
+        start, stop = band_start[b], band_start[b + 1]
+        if whole:
+            for k in range(start, stop):
+                out[n] = band_star[k]
+                n += 1
+            continue
+        # the window [ra − half, ra + half], split where it wraps through 0
+        for part in range(2):
+            if part == 0:
+                a, z = ra - half, ra + half
+            elif ra - half < 0.0:
+                a, z = ra - half + 2.0 * np.pi, 2.0 * np.pi
+            elif ra + half > 2.0 * np.pi:
+                a, z = 0.0, ra + half - 2.0 * np.pi
+            else:
+                break
+            first = start + np.searchsorted(band_ra[start:stop], max(a, 0.0))
+            last = start + np.searchsorted(band_ra[start:stop], min(z, 2.0 * np.pi), side="right")
+            for k in range(first, last):
+                out[n] = band_star[k]
+                n += 1
+    result = out[:n]
+    result.sort()
+    return result

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 from opnav.starid.cache import DEFAULT_DB_DIR
@@ -112,3 +112,16 @@ class StarIdOptions:
     """Lost in space forms patterns from the detections not flagged ``extended`` (planet and moon disks) first,
     and from all of them only when those find no solution (on star-tracker frames saturated or defocused stars
     are flagged too). False: from all at once. Every detection takes part in the verification."""
+
+    def __hash__(self) -> int:
+        """The hash of the fields, computed once per object: every solve looks its options up in a few memos
+        (opnav.starid.verify.camera_prior, resources), and hashing 36 fields with two paths costs tens of µs.
+        Not pickled (string hashes differ between processes)."""
+        cached = self.__dict__.get("_hash")
+        if cached is None:
+            cached = hash(tuple(getattr(self, f.name) for f in fields(self)))
+            object.__setattr__(self, "_hash", cached)
+        return cached
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "_hash"}

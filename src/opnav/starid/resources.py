@@ -62,6 +62,39 @@ def catalog_to(catalog: StarCatalog, mag_limit: float) -> StarCatalog:
     return catalog.brighter_than(mag_limit)
 
 
+SKY_BAND_WIDTH_RAD = float(np.radians(1.0))
+"""Declination width of a band of :class:`SkyIndex`, radians: a star-camera cone of a few degrees touches a few
+bands, each searched by right ascension."""
+
+
+class SkyIndex(NamedTuple):
+    """A catalog's stars in declination bands of ``band_width_rad`` from −90°, each sorted by right ascension
+    (reference-epoch positions; opnav.starid.frame_kernels.band_cone reads it)."""
+
+    band_start: np.ndarray
+    """(n_bands + 1,) first entry of each band in ``ra_rad``/``star``."""
+    ra_rad: np.ndarray
+    """Right ascension of each entry, [0, 2π), ascending within a band."""
+    star: np.ndarray
+    """Catalog position of each entry."""
+    band_width_rad: float
+
+
+@functools.lru_cache(maxsize=32)
+def sky_index(catalog: StarCatalog) -> SkyIndex:
+    """The :class:`SkyIndex` of ``catalog``, memoized per catalog object (a catalog is immutable)."""
+    ra = np.radians(np.asarray(catalog.ra_deg, float)) % (2.0 * np.pi)
+    dec = np.radians(np.asarray(catalog.dec_deg, float))
+    n_bands = int(np.ceil(np.pi / SKY_BAND_WIDTH_RAD))
+    band = np.clip(np.floor((dec + 0.5 * np.pi) / SKY_BAND_WIDTH_RAD).astype(np.int64), 0, n_bands - 1)
+    order = np.lexsort((ra, band))
+    start = np.searchsorted(band[order], np.arange(n_bands + 1)).astype(np.int64)
+    arrays = (start, np.ascontiguousarray(ra[order]), order.astype(np.int64))
+    for array in arrays:
+        array.setflags(write=False)
+    return SkyIndex(*arrays, SKY_BAND_WIDTH_RAD)
+
+
 def narrow_fov_deg(camera: PinholeCamera) -> float:
     """The camera's smaller full field of view, degrees."""
     return float(min(camera.fov_x_deg, camera.fov_y_deg))

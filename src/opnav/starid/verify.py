@@ -56,9 +56,10 @@ from opnav.catalog import StarCatalog
 from opnav.errors import InputError
 from opnav.starid.camera_fit import (CAMERA_FIELDS, FIT_OK, N_PARAMS, P_A1, P_A2, P_CX, P_CY, P_SCALE,
                                      verify_model)
-from opnav.starid.frame_kernels import EDGE_OK
+from opnav.starid.frame_kernels import EDGE_OK, band_cone
 from opnav.starid.frame_kernels import edge_fov as edge_fov_kernel
 from opnav.starid.options import StarIdOptions
+from opnav.starid.resources import sky_index
 
 log = logging.getLogger(__name__)
 
@@ -330,6 +331,11 @@ def edge_fov_x_deg(camera: PinholeCamera) -> float:
     return edge_fov(camera, corner_radius2(camera), 0)[0]
 
 
+def _rms(values: NDArray[np.float64]) -> float:
+    """Root mean square of a 1-D array (NaN when empty)."""
+    return math.sqrt(float(np.dot(values, values)) / len(values)) if len(values) else math.nan
+
+
 def _camera_solution(camera: PinholeCamera, theta, covariance, system_variance, residuals,
                      centroid_sigma: NDArray) -> CameraSolution:
     fitted = solved_camera(camera, theta)
@@ -342,8 +348,7 @@ def _camera_solution(camera: PinholeCamera, theta, covariance, system_variance, 
         fitted, fov_x, fov_sigma, fov_y, fitted.focal_x_px, fitted.focal_x_px * sd[P_SCALE],
         fitted.distortion.k1, sd[P_A1] / rc2, fitted.distortion.k2, sd[P_A2] / rc2**2,
         float(fitted.center_x_px), sd[P_CX], float(fitted.center_y_px), sd[P_CY], math.sqrt(system_variance),
-        math.sqrt(float((residuals * residuals).mean())) if len(residuals) else math.nan,
-        math.sqrt(float((centroid_sigma * centroid_sigma).mean())) if len(centroid_sigma) else math.nan, covariance)
+        _rms(residuals.ravel()), _rms(centroid_sigma), covariance)
 
 
 def verify_candidate(matrix: NDArray, scale: float, anchor_det: NDArray[np.int64], anchor_directions: NDArray,
@@ -359,7 +364,9 @@ def verify_candidate(matrix: NDArray, scale: float, anchor_det: NDArray[np.int64
     """
     matrix = np.array(matrix, dtype=float, order="C")  # a writable C copy: one compiled signature for every caller
     radius = cone_radius_rad(camera, scale, 0.01)
-    candidates = catalog.cone_candidates(matrix[0], radius, epoch_jyear)
+    index = sky_index(catalog)  # every star that may lie in the cone at the epoch (the kernel keeps the exact ones)
+    candidates = band_cone(index.band_start, index.ra_rad, index.star, index.band_width_rad, matrix[0],
+                           min(math.pi, radius + catalog.max_motion_rad(epoch_jyear) + 1e-9))
     theta = prior.mean.copy()
     theta[P_SCALE] = math.log(scale)
     n_anchor = len(anchor_det)
