@@ -176,10 +176,17 @@ def target_observations(context: ChainContext, image: ImageSpec | str, detection
         if shape is not None and matrix is not None:
             shift = phase_correction_px(state.position, image.prior, sun, shape.radius_km, shape.scattering, camera,
                                         matrix, at_px=(x_px, y_px))
-            log.info("%s/%s %s: phase correction (%+.4f, %+.4f) px (phase %.2f deg, radius %.3f px, %s)",
-                     imageset.name, image.id, name, shift.dx_px, shift.dy_px,
-                     np.degrees(shift.phase_angle_rad), shift.radius_px, shape.scattering)
-            x_px, y_px = x_px + shift.dx_px, y_px + shift.dy_px
+            dx_px, dy_px = shift.dx_px, shift.dy_px
+            from opnav.image.body_model import fit_phase_correction_px  # a saturated body's Gaussian fit
+            fitted = fit_phase_correction_px(detections, det_id, context.detection, shift.radius_px,
+                                             shift.phase_angle_rad, dx_px, dy_px, shape.scattering)
+            if fitted is not None:
+                dx_px, dy_px = fitted.dx_px, fitted.dy_px
+                sx, sy = float(np.hypot(sx, fitted.sigma_px)), float(np.hypot(sy, fitted.sigma_px))
+            log.info("%s/%s %s: phase correction (%+.4f, %+.4f) px (phase %.2f deg, radius %.3f px, %s%s)",
+                     imageset.name, image.id, name, dx_px, dy_px, np.degrees(shift.phase_angle_rad),
+                     shift.radius_px, shape.scattering, "" if fitted is None else ", saturated fit's forward model")
+            x_px, y_px = x_px + dx_px, y_px + dy_px
         observations.append(TargetObservation(name, camera.pixel_to_uvw(x_px, y_px),
                                               angular_sigma_rad(camera, x_px, y_px, sx, sy), state.position))
     order = {name: i for i, name in enumerate(imageset.spec["targets"])}

@@ -34,6 +34,10 @@ from opnav.camera import PinholeCamera
 
 AU_KM = 149_597_870.7
 """Astronomical unit, km (IAU 2012)."""
+SAMPLES_PER_RADIUS = 64
+"""Sub-pixel samples per disk radius along each axis (at least 8 per pixel): the sampled limb then leaves the
+first moment of a sub-pixel disk within 10⁻³ R of the shaded sphere's (3·10⁻⁴ px at R 0.08–0.54 px, phase
+100°; 40 samples per pixel left 0.002–0.009 px, more than the centroid σ of such a disk; tests/test_phase.py)."""
 DIRECT_DISK_LIMIT = 2.0e7
 """Largest (lit samples × stamp pixels) for which a disk is summed sample by sample (exact pixel-integrated PSF
 of each sample, one matrix product); larger disks are blurred on the sub-pixel grid (same result to the grid's
@@ -86,10 +90,13 @@ def disk_stamp(camera: PinholeCamera, center_cam_km: NDArray, radius_km: float, 
     col0, row0 = int(math.floor(x_px)) - half, int(math.floor(y_px)) - half
     size = 2 * half + 1
     # Sub-pixel samples per pixel side: enough that the aliased limb moves the first moment by well under
-    # 0.005 px for disks of a few pixels (4×4 left 0.01-0.04 px on a 2.3 px disk); 8 for large disks.
-    sub = int(min(40, max(8, math.ceil(96.0 / max(radius_px, 0.5)))))
+    # 0.005 px for disks of a few pixels (4×4 left 0.01-0.04 px on a 2.3 px disk); 8 for large disks; and at
+    # least SAMPLES_PER_RADIUS across the radius of a sub-pixel disk (40 per px left 0.002 px on a 0.35 px
+    # crescent, 0.006 px on a 0.08 px one, against centroid σ of 0.001-0.002 px).
+    sub = int(max(min(40, max(8, math.ceil(96.0 / max(radius_px, 0.5)))),
+                  math.ceil(SAMPLES_PER_RADIUS / max(radius_px, 1e-3))))
     # only the samples around the disk are traced (its limb lies within radius_px of the projected centre)
-    reach = radius_px * 1.05 + 1.0
+    reach = radius_px * 1.05 + min(1.0, 0.5 * radius_px + 4.0 / sub)
     c_lo, c_hi = (int(np.clip(math.floor((x_px - reach - col0) * sub), 0, size * sub)),
                   int(np.clip(math.ceil((x_px + reach - col0) * sub), 0, size * sub)))
     r_lo, r_hi = (int(np.clip(math.floor((y_px - reach - row0) * sub), 0, size * sub)),
