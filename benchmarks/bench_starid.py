@@ -1,11 +1,13 @@
 """Star identification benchmark: opnav.starid beside tetra3rs and cedar-solve, on real frames and synthetic lists.
 
     python benchmarks/bench_starid.py --realframes DIR [--repeat 3] [--no-cedar] [--no-tetra3rs]
-    python benchmarks/bench_starid.py [--frames 1000] [--random 1000] [--rendered 1000]
+    python benchmarks/bench_starid.py [--frames 1000] [--random 1000] [--rendered 1000] [--distorted 20]
                                       [--camera navcam|startracker|both] [--skip-lists] [--no-cedar] [--no-tetra3rs]
 
 ``--realframes DIR``: a folder of real frames with a reference.csv (benchmarks/starid_realframes.py: each solver
 with its own extractor, then on opnav's centroid list; the field of view exact, 5 % off, unknown; speed).
+``--distorted N``: rendered frames with radial distortion (benchmarks/starid_distorted.py: fitted k1, residual after
+the refit against the centroid σ, the WCS).
 
 For each camera (the paper's 800×800 px 5° NAVCAM; a 1024×768 px 11° star camera) it draws
 ``--frames`` random pointings (uniform on the sphere, random roll), projects Hipparcos 2 stars
@@ -379,7 +381,15 @@ def main() -> None:
     parser.add_argument("--no-tetra3rs", action="store_true")
     parser.add_argument("--realframes", type=Path, metavar="DIR", help="a folder of real frames with reference.csv")
     parser.add_argument("--repeat", type=int, default=3, help="timing repeats per real frame (median taken)")
+    parser.add_argument("--distorted", type=int, default=0, metavar="N",
+                        help="N rendered frames with radial distortion: the fitted k1, the residual after the refit "
+                             "against the centroid sigma, the WCS (benchmarks/starid_distorted.py)")
     args = parser.parse_args()
+    if args.distorted:
+        from starid_distorted import run as run_distorted
+        run_distorted(args.distorted, ROOT)
+        if args.skip_lists and not args.rendered:
+            return
     if args.realframes is not None:
         from starid_realframes import run
         run(args.realframes, args.repeat, not args.no_tetra3rs, not args.no_cedar, CEDAR_PY,

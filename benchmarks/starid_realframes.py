@@ -50,6 +50,8 @@ class Outcome:
     extract_s: float = float("nan")
     solve_s: float = float("nan")
     n_stars: int = 0
+    fov_central_deg: float = float("nan")
+    """opnav: the fitted pinhole's field of view at the principal point (``fov_deg`` is edge to edge)."""
 
 
 @dataclass
@@ -104,7 +106,7 @@ def centroid_arrays(detections) -> dict:
             "brightness": detections["flux"].to_numpy(float), "extended": detections["extended"].to_numpy(bool)}
 
 
-def opnav_solve(frame: Frame, detections, case: str, api: str = "centroids") -> Outcome:
+def opnav_solve(frame: Frame, detections, case: str, api: str = "centroids", **extra) -> Outcome:
     """``api="centroids"``: opnav.starid.identify_centroids on the detections' arrays (centroids in, attitude and
     matched stars out, as the peers are timed); ``"table"``: identify_stars (detections table in, stars table
     out)."""
@@ -116,14 +118,15 @@ def opnav_solve(frame: Frame, detections, case: str, api: str = "centroids") -> 
     start = time.process_time()
     try:
         if api == "centroids":
-            attitude = identify_centroids(camera=camera, epoch_utc=EPOCH_UTC, **arrays, **options).attitude
+            attitude = identify_centroids(camera=camera, epoch_utc=EPOCH_UTC, **arrays, **options, **extra).attitude
         else:
-            _, attitude = identify_stars(detections, camera, epoch_utc=EPOCH_UTC, **options)
+            _, attitude = identify_stars(detections, camera, epoch_utc=EPOCH_UTC, **options, **extra)
     except NoSolutionError:
         return Outcome(solve_s=time.process_time() - start)
     elapsed = time.process_time() - start
     status, error = judge(row, attitude.ra_deg, attitude.dec_deg)
-    return Outcome(status, error, attitude.camera.fov_x_deg, float("nan"), elapsed, attitude.n_stars)
+    return Outcome(status, error, attitude.camera.fov_x_deg, float("nan"), elapsed, attitude.n_stars,
+                   attitude.camera.camera.fov_x_deg)
 
 
 # --------------------------------------------------------------- tetra3rs
@@ -305,6 +308,8 @@ def run(folder: Path, repeat: int, use_tetra3rs: bool, use_cedar: bool, cedar_py
         f.outcomes[("opnav", "exact")] = outcome
         for case in ("+5%", "-5%", "no FOV"):
             f.outcomes[("opnav", case)] = opnav_solve(f, detections, case)
+        # the field of view as a distortion-free fit over the field gives it (what tetra3rs reports)
+        f.outcomes[("opnav", "pinhole")] = opnav_solve(f, detections, "exact", fit_distortion="none")
         lists[f.name] = opnav_list_for_peers(detections, f.row)
         if use_tetra3rs:
             ratios.append((outcome.extract_s + outcome.solve_s) / float(np.median(tetra_totals)))
@@ -359,6 +364,7 @@ def _report(frames, ratios, table_ratios, table_solve) -> None:
     fov_exact = [100 * abs(f.outcomes[("opnav", "exact")].fov_deg / f.row["fov_x_deg"] - 1) for f in frames
                  if f.outcomes[("opnav", "exact")].status == "solved"]
     print(f"  opnav exact: solved FOV vs reference median {np.median(fov_exact):.2f} %, max {np.max(fov_exact):.2f} %")
+    _fov_report(frames)
     det = [f.outcomes[("opnav", "exact")].extract_s for f in frames]
     sol = [f.outcomes[("opnav", "exact")].solve_s for f in frames]
     print(f"  opnav CPU per frame: detection (DetectionOptions.star_id()) median {1e3 * np.median(det):.1f} ms, star "
@@ -385,3 +391,42 @@ def _report(frames, ratios, table_ratios, table_solve) -> None:
         cases = " ".join(f"{c}={f.outcomes[('opnav', c)].status}" for c in ("+5%", "-5%", "no FOV"))
         print(f"    {f.name[-44:]:44s} {o.status:6s} {o.error_arcsec:6.1f}\" {o.n_stars:4d} {o.fov_deg:8.4f}° "
               f"(ref {f.row['fov_x_deg']:.4f}) {cases} | {peers}")
+
+
+def _peer_fovs(row: pd.Series) -> list[float]:
+    """The two peers' own fields of view of a reference row (tetra3rs, cedar-solve; from its notes)."""
+    import re
+    return [float(v) for v in re.findall(r"FOV ([0-9.]+) deg", str(row.get("notes", "")))]
+
+
+def _fov_report(frames) -> None:
+    """The solved field of view under the definitions in use: opnav's edge to edge (distortion fitted), its
+    central (pinhole at the principal point) and a distortion-free fit over the field (what tetra3rs reports), the
+    peers' own values (reference.csv notes) and tetra3rs on opnav's centroid list; frames beyond 0.5 % listed."""
+    def pct(value, row):
+        return 100.0 * (value / row["fov_x_deg"] - 1.0)
+    solved = [f for f in frames if f.outcomes[("opnav", "exact")].status == "solved"]
+    within = {"edge": 0, "pinhole": 0, "either": 0}
+    for f in solved:
+        edge = abs(pct(f.outcomes[("opnav", "exact")].fov_deg, f.row)) <= 0.5
+        pin = f.outcomes.get(("opnav", "pinhole"), Outcome())
+        flat = pin.status == "solved" and abs(pct(pin.fov_deg, f.row)) <= 0.5
+        within["edge"] += edge
+        within["pinhole"] += flat
+        within["either"] += edge or flat
+    print(f"  solved FOV within 0.5 % of the reference: edge to edge (k1 fitted) {within['edge']}/{len(solved)}, "
+          f"distortion-free fit {within['pinhole']}/{len(solved)}, either {within['either']}/{len(solved)}")
+    for f in solved:
+        exact = f.outcomes[("opnav", "exact")]
+        if abs(pct(exact.fov_deg, f.row)) <= 0.5:
+            continue
+        pin = f.outcomes.get(("opnav", "pinhole"), Outcome())
+        peers = _peer_fovs(f.row)
+        listed = f.outcomes.get(("tetra3rs", "list"), Outcome())
+        cedar_list = f.outcomes.get(("cedar-solve", "list"), Outcome())
+        print(f"    {f.name[-40:]}: reference {f.row['fov_x_deg']:.4f}°; opnav edge {pct(exact.fov_deg, f.row):+.2f} %, "
+              f"central {pct(exact.fov_central_deg, f.row):+.2f} %, distortion-free fit "
+              f"{pct(pin.fov_deg, f.row):+.2f} %; peers' own: "
+              + ", ".join(f"{pct(v, f.row):+.2f} %" for v in peers)
+              + f"; on opnav's centroid list: tetra3rs {pct(listed.fov_deg, f.row):+.2f} %"
+              + (f", cedar-solve {pct(cedar_list.fov_deg, f.row):+.2f} %" if cedar_list.status == "solved" else ""))
