@@ -156,3 +156,28 @@ def test_matrix_to_quaternion_matches_scipy_in_every_branch():
         expected = rotation.as_quat(scalar_first=True)
         expected = expected if expected[0] >= 0 else -expected
         assert q[0] >= 0 and np.allclose(q, expected, atol=1e-12)
+
+
+def test_band_cone_holds_every_star_of_the_cone():
+    """The declination-band cone lookup (opnav.starid.frame_kernels.band_cone) against a brute-force scan: every
+    star within the radius is returned, ascending, near the poles, across RA 0/360 and for wide cones."""
+    from opnav.catalog import StarCatalog
+    from opnav.starid.frame_kernels import band_cone
+    from opnav.starid.resources import sky_index
+
+    rng = np.random.default_rng(4)
+    n = 4000
+    ra, dec = rng.uniform(0.0, 360.0, n), np.degrees(np.arcsin(rng.uniform(-1.0, 1.0, n)))
+    catalog = StarCatalog("test", np.array([f"S{i}" for i in range(n)], dtype=object), ra, dec, np.zeros(n),
+                          np.zeros(n), rng.uniform(1.0, 7.0, n), np.full(n, 2000.0))
+    index = sky_index(catalog)
+    units = radec_deg_to_unit(ra, dec)
+    centres = [radec_deg_to_unit(*radec) for radec in ((0.2, 10.0), (359.9, -30.0), (40.0, 89.5), (200.0, -88.0))]
+    centres += list(rng.normal(size=(40, 3)))
+    for k, centre in enumerate(centres):
+        centre = np.asarray(centre, float) / np.linalg.norm(centre)
+        radius = (0.02, 0.1, 0.5)[k % 3]
+        got = band_cone(index.band_start, index.ra_rad, index.star, index.band_width_rad, centre, radius)
+        exact = np.flatnonzero(units @ centre >= np.cos(radius))
+        assert np.all(np.diff(got) > 0)
+        assert np.isin(exact, got).all()
