@@ -47,8 +47,8 @@ from opnav.starid.database import DatabaseMismatchError, PatternDatabase
 from opnav.starid.inputs import prepare_centroids, prepare_detections
 from opnav.starid.lost_in_space import solve_lost_in_space
 from opnav.starid.options import DISTORTION_FITS, MODES, StarIdOptions
-from opnav.starid.resources import (StarIdResources, cached_catalog, catalog_to, check_databases, databases_for,
-                                    default_mag_limit, load_resources, narrow_fov_deg)
+from opnav.starid.resources import (StarIdResources, blended_stars, cached_catalog, catalog_to, check_databases,
+                                    databases_for, default_mag_limit, load_resources, narrow_fov_deg)
 from opnav.starid.solution import (Attitude, attitude_from_table, attitude_table, no_solution_attitude_table)
 from opnav.starid.tracking import solve_tracking
 from opnav.starid.verify import CameraSolution, Detections, camera_prior
@@ -212,14 +212,16 @@ def _identify(prepared: Detections, camera: PinholeCamera, opts: StarIdOptions, 
     mode = opts.mode if opts.mode != "auto" else ("tracking" if prior is not None else "lost_in_space")
     method = f"{mode}+{opts.wahba_method}"
     refit = camera_prior(camera, opts)
+    blended = blended_stars(verification_catalog, catalog, camera, opts)  # they leave the fit (verify_model)
     if mode == "tracking":
         if prior is None:
             raise InputError("tracking mode needs a prior attitude (prior_radec_roll_deg or prior_matrix)")
         result = solve_tracking(prepared, camera, verification_catalog, np.asarray(prior, float), epoch, opts,
-                                refit, method)
+                                refit, method, blended)
     else:
         databases = _databases(objects, catalog, camera, opts)
-        result = solve_lost_in_space(prepared, camera, databases, verification_catalog, epoch, opts, refit, method)
+        result = solve_lost_in_space(prepared, camera, databases, verification_catalog, epoch, opts, refit, method,
+                                     blended)
     fit = result.fit
     attitude = Attitude.from_matrix(fit.matrix, fit.covariance_rad2, fit.n_stars, method, result.chance_probability,
                                     result.camera)

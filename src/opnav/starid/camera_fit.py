@@ -467,8 +467,9 @@ def _refit(directions, star_pos, det_pos, n, matrix, theta, camera, det_x, det_y
 @njit(cache=True, error_model="numpy")
 def verify_model(candidates, motion_table, epoch_jyear, cos_radius, matrix, theta, camera, det_x, det_y,
                  det_variance, anchor_det, anchor_directions, prior_mean, prior_sigma, n_sigma, model_variance0,
-                 k_sigma, min_stars, max_iterations, det_per_star, min_dets, k2_sigma, min_stars_k2, out_matrix,
-                 out_theta, covariance, pair_kept, pair_det, pair_directions, before, residuals, residual_rad):
+                 k_sigma, min_stars, max_iterations, det_per_star, min_dets, k2_sigma, min_stars_k2, blended,
+                 out_matrix, out_theta, covariance, pair_kept, pair_det, pair_directions, before, residuals,
+                 residual_rad):
     """Match a candidate to the catalog with a refitted camera (module docstring).
 
     ``candidates``/``motion_table``/``epoch_jyear``/``cos_radius``: catalog stars that may lie in the field
@@ -479,7 +480,10 @@ def verify_model(candidates, motion_table, epoch_jyear, cos_radius, matrix, thet
     (px²) assumed before any fit; ``k_sigma`` the outlier threshold (≤ 0: none); at least ``min_stars`` pairs;
     the brightest max(min_dets, det_per_star × stars in the image) detections take part; at most
     ``max_iterations`` refit–rematch rounds; k₂ is freed with prior σ ``k2_sigma`` once ``min_stars_k2`` pairs
-    hold.
+    hold; ``blended`` (catalog size, or empty: none) flags stars with a catalog neighbour close enough to pull
+    their centroid (opnav.starid.resources.blended_stars): they match and count like the others, but once the pairs
+    settle they leave the fit (a last refit without them, when at least ``min_stars`` others remain) and the
+    pairs returned.
 
     Outputs (arrays the caller allocates; per-pair ones with len(candidates) rows, the first n used): the
     fitted A and θ, the covariance (N, N) of θ, each final pair's catalog position, detection position, ICRF
@@ -582,6 +586,30 @@ def verify_model(candidates, motion_table, epoch_jyear, cos_radius, matrix, thet
             previous[s] = current[s]
         if settled:
             break
+    # blended stars leave the fit: one more refit (σ_sys and the outlier round) on the others
+    if blended.shape[0] > 0:
+        keep = np.int64(0)
+        for p in range(n):
+            if not blended[kept[star_pos[p]]]:
+                keep += 1
+        if min_stars <= keep < n:
+            keep = 0
+            for p in range(n):
+                if not blended[kept[star_pos[p]]]:
+                    star_pos[keep], det_pos[keep] = star_pos[p], det_pos[p]
+                    keep += 1
+            n = keep
+            ok, n, system_variance = _refit(directions, star_pos, det_pos, n, out_matrix, out_theta, camera, det_x,
+                                            det_y, det_variance, prior_mean, prior_inverse, free, n_free,
+                                            system_variance, k_sigma, min_stars, work_matrix, work_theta, covariance,
+                                            residuals, variance, size)
+            if not ok:
+                return FIT_SINGULAR, 0, 0.0, n_inside, area_before, n_det
+            for i in range(3):
+                for j in range(3):
+                    out_matrix[i, j] = work_matrix[i, j]
+            for k in range(N_PARAMS):
+                out_theta[k] = work_theta[k]
     # the final fit on the final pairs (no rejection: they all lie within the tolerance)
     for p in range(n):
         variance[p] = det_variance[det_pos[p]] + system_variance

@@ -50,6 +50,7 @@ from opnav.starid.database import PatternDatabase
 from opnav.starid.frame_kernels import trial_vectors
 from opnav.starid.kernels import search_patterns
 from opnav.starid.options import StarIdOptions
+from opnav.starid.resources import NO_BLENDS
 from opnav.starid.verify import CameraPrior, Detections, Verification, corner_radius2, verify_candidate
 
 log = logging.getLogger(__name__)
@@ -146,12 +147,13 @@ def pattern_passes(detections: Detections, options: StarIdOptions) -> list[NDArr
 
 def solve_lost_in_space(detections: Detections, camera: PinholeCamera, databases: Sequence[PatternDatabase],
                         catalog: StarCatalog, epoch_jyear: float, options: StarIdOptions, prior: CameraPrior,
-                        method: str) -> Verification:
+                        method: str, blended: NDArray[np.bool_] = NO_BLENDS) -> Verification:
     """Identify the stars of ``detections`` with no prior attitude; raises :class:`NoSolutionError` when none
     verifies.
 
     ``databases`` serve the fields of view of the plate-scale window ``prior.scale_window``; ``catalog`` is the
-    verification catalog (to its magnitude limit).
+    verification catalog (to its magnitude limit); ``blended`` its stars that leave the fit
+    (opnav.starid.resources.blended_stars).
     """
     if not any(len(db.patterns) for db in databases):
         raise NoSolutionError(f"the pattern database of catalog {databases[0].catalog_name!r} holds no patterns: "
@@ -163,7 +165,7 @@ def solve_lost_in_space(detections: Detections, camera: PinholeCamera, databases
     count = _Count()
     for rows in pattern_passes(detections, options):
         result = _search(rows, detections, camera, databases, catalog, epoch_jyear, options, prior, method, trials,
-                         model_sigma_rad, count)
+                         model_sigma_rad, count, blended)
         if result is not None:
             return result
     if count.patterns == 0:
@@ -187,7 +189,7 @@ class _Count:
 def _search(rows: NDArray[np.int64], detections: Detections, camera: PinholeCamera,
             databases: Sequence[PatternDatabase], catalog: StarCatalog, epoch_jyear: float, options: StarIdOptions,
             prior: CameraPrior, method: str, trials: tuple[Trial, ...], model_sigma_rad: float,
-            count: _Count) -> Verification | None:
+            count: _Count, blended: NDArray[np.bool_]) -> Verification | None:
     """One pass of the search over the patterns of detections ``rows`` (module docstring)."""
     n_use = len(rows)
     if n_use < 4:
@@ -228,7 +230,7 @@ def _search(rows: NDArray[np.int64], detections: Detections, camera: PinholeCame
                 count.verified += 1
                 result = verify_candidate(matrix, trial.scale / scale, rows[dets], tables.star_vectors[stars],
                                           detections, catalog, camera, epoch_jyear, prior, options,
-                                          count.expected_chance, method, options.max_chance_probability)
+                                          count.expected_chance, method, options.max_chance_probability, blended)
                 if result is not None:
                     log.info("lost in space: solved with %d stars (%d before the refit, %d detections) after %d "
                              "candidates (chance probability %.2g), field of view %.4g°", result.fit.n_stars,

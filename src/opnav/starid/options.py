@@ -67,6 +67,16 @@ class StarIdOptions:
     """1-σ prior of the principal point about the camera's, pixels; None: 2 % of the image diagonal."""
     max_refit_iterations: int = 6
     """Match–refit rounds of the verification before the pairs must have settled."""
+    blend_radius_px: float = 4.0
+    """Catalog stars closer than this to another (in the catalog given, to its full depth; pixels at the nominal
+    plate scale) are one blurred object for a detector with a PSF of σ ≈ 1–1.5 px: their centroid lies between
+    them. Such a star still matches and counts for the verification but leaves the attitude and camera fit (and
+    the stars table) when its neighbour can pull the centroid by more than ``blend_pull_px``
+    (opnav.starid.resources.blended_stars). 0 = no blend test."""
+    blend_pull_px: float = 0.05
+    """Largest pull of a neighbour on a star's centroid, pixels, that the fit accepts: separation ×
+    F_neighbour / (F_star + F_neighbour), the flux ratio from the catalog magnitudes (the centre of light of the
+    pair; an upper bound for a fitted PSF)."""
     verify_detections_per_star: float = 2.0
     """The brightest max(min_verify_detections, this × catalog stars in the image) detections take part in the
     verification (the brightness order only: no magnitude calibration)."""

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from opnav.camera import PinholeCamera
 from opnav.catalog import StarCatalog, load_catalog
@@ -93,6 +94,48 @@ def sky_index(catalog: StarCatalog) -> SkyIndex:
     for array in arrays:
         array.setflags(write=False)
     return SkyIndex(*arrays, SKY_BAND_WIDTH_RAD)
+
+
+NO_BLENDS = np.zeros(0, dtype=np.bool_)
+"""The ``blended`` flags that mean "no blend test" (opnav.starid.camera_fit.verify_model); read-only like the
+memoized flags, so that the compiled loop has one signature for both."""
+NO_BLENDS.setflags(write=False)
+
+
+def blended_stars(catalog: StarCatalog, neighbours: StarCatalog, camera: PinholeCamera,
+                  options: StarIdOptions) -> np.ndarray:
+    """For each star of ``catalog`` (the verification catalog), True when a star of ``neighbours`` (the catalog it
+    was cut from, to its full depth) lies within ``options.blend_radius_px`` of it (pixels at ``camera``'s nominal
+    plate scale, reference-epoch positions) and can pull its centroid by more than ``options.blend_pull_px``:
+    separation × F_n / (F + F_n), fluxes from the catalog magnitudes (a neighbour without one counts as equal).
+    :data:`NO_BLENDS` when the test is off. Memoized per (catalogs, plate scale, radius, pull)."""
+    if not options.blend_radius_px > 0:
+        return NO_BLENDS
+    return _blended(catalog, neighbours, float(camera.pixel_scale_rad), float(options.blend_radius_px),
+                    float(options.blend_pull_px))
+
+
+@functools.lru_cache(maxsize=32)
+def _blended(catalog: StarCatalog, neighbours: StarCatalog, pixel_rad: float, radius_px: float,
+             pull_px: float) -> np.ndarray:
+    from opnav.frames import radec_deg_to_unit
+    flags = np.zeros(len(catalog), dtype=np.bool_)
+    if len(catalog) and len(neighbours):
+        units = radec_deg_to_unit(catalog.ra_deg, catalog.dec_deg)
+        other = radec_deg_to_unit(neighbours.ra_deg, neighbours.dec_deg)
+        chord = 2.0 * np.sin(0.5 * radius_px * pixel_rad)
+        mags, other_mags = np.asarray(catalog.mag, float), np.asarray(neighbours.mag, float)
+        for i, near in enumerate(cKDTree(other).query_ball_point(units, chord)):
+            if len(near) < 2:  # the star itself only
+                continue
+            near = np.asarray(near)
+            separation = np.arccos(np.clip(other[near] @ units[i], -1.0, 1.0)) / pixel_rad
+            ratio = np.where(np.isfinite(other_mags[near]) & np.isfinite(mags[i]),
+                             10.0 ** (-0.4 * (other_mags[near] - mags[i])), 1.0)
+            pull = separation * ratio / (1.0 + ratio)
+            flags[i] = bool(np.any((separation > 1e-3) & (pull > pull_px)))  # itself: separation 0
+    flags.setflags(write=False)
+    return flags
 
 
 def narrow_fov_deg(camera: PinholeCamera) -> float:

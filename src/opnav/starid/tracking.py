@@ -32,6 +32,7 @@ from opnav.camera import PinholeCamera
 from opnav.catalog import StarCatalog
 from opnav.errors import NoSolutionError
 from opnav.starid.options import StarIdOptions
+from opnav.starid.resources import NO_BLENDS
 from opnav.starid.verify import CameraPrior, Detections, Verification, field_stars, verify_candidate
 
 log = logging.getLogger(__name__)
@@ -56,7 +57,7 @@ def _triad(b1: NDArray, b2: NDArray, r1: NDArray, r2: NDArray) -> NDArray:
 
 def solve_tracking(detections: Detections, camera: PinholeCamera, catalog: StarCatalog, prior_matrix: NDArray,
                    epoch_jyear: float, options: StarIdOptions, camera_prior: CameraPrior,
-                   method: str) -> Verification:
+                   method: str, blended: NDArray[np.bool_] = NO_BLENDS) -> Verification:
     """Identify stars near the prior attitude; raises :class:`NoSolutionError` when none verifies.
 
     ``camera_prior``: what the verification's refit of the camera may change (opnav.starid.verify).
@@ -130,7 +131,7 @@ def solve_tracking(detections: Detections, camera: PinholeCamera, catalog: StarC
         anchors = np.array([det_idx[a[h]], det_idx[b[h]]])
         result = verify_candidate(matrix, 1.0, anchors, stars.directions_icrf[[star_idx[a[h]], star_idx[b[h]]]],
                                   detections, catalog, camera, epoch_jyear, camera_prior, options, expected_chance,
-                                  method, options.max_chance_probability_tracking)
+                                  method, options.max_chance_probability_tracking, blended)
         if result is not None:
             log.info("tracking: solved with %d stars (chance probability %.2g, %d hypotheses)",
                      result.fit.n_stars, result.chance_probability, len(a))

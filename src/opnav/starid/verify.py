@@ -59,7 +59,7 @@ from opnav.starid.camera_fit import (CAMERA_FIELDS, FIT_OK, N_PARAMS, P_A1, P_A2
 from opnav.starid.frame_kernels import EDGE_OK, band_cone
 from opnav.starid.frame_kernels import edge_fov as edge_fov_kernel
 from opnav.starid.options import StarIdOptions
-from opnav.starid.resources import sky_index
+from opnav.starid.resources import NO_BLENDS, sky_index
 
 log = logging.getLogger(__name__)
 
@@ -354,13 +354,14 @@ def _camera_solution(camera: PinholeCamera, theta, covariance, system_variance, 
 def verify_candidate(matrix: NDArray, scale: float, anchor_det: NDArray[np.int64], anchor_directions: NDArray,
                      detections: Detections, catalog: StarCatalog, camera: PinholeCamera, epoch_jyear: float,
                      prior: CameraPrior, options: StarIdOptions, expected_chance_hypotheses: float,
-                     method: str, max_probability: float) -> Verification | None:
+                     method: str, max_probability: float, blended: NDArray[np.bool_] = NO_BLENDS) -> Verification | None:
     """Match, refit and score a candidate (module docstring); the :class:`Verification` when its chance-match
     probability is at most ``max_probability``, else None (also when fewer than ``options.min_stars`` match, the
     fitted camera leaves the window of fields of view, or its distortion folds over inside the image).
 
     ``matrix`` (3×3, ICRF → camera) and ``scale`` (g = f / f_nominal) the candidate; ``anchor_det`` positions
-    in ``detections`` of the hypothesis' stars, ``anchor_directions`` their ICRF directions.
+    in ``detections`` of the hypothesis' stars, ``anchor_directions`` their ICRF directions; ``blended`` flags per
+    ``catalog`` star (opnav.starid.resources.blended_stars) the stars that leave the fit.
     """
     matrix = np.array(matrix, dtype=float, order="C")  # a writable C copy: one compiled signature for every caller
     radius = cone_radius_rad(camera, scale, 0.01)
@@ -383,7 +384,7 @@ def verify_candidate(matrix: NDArray, scale: float, anchor_det: NDArray[np.int64
         -1.0 if options.outlier_k_sigma is None else float(options.outlier_k_sigma), int(options.min_stars),
         int(options.max_refit_iterations), float(options.verify_detections_per_star),
         int(max(options.min_verify_detections, options.max_pattern_detections)), float(prior.k2_sigma),
-        int(options.min_stars_k2), fitted, theta_out, covariance, catalog_index, det_pos, directions, before,
+        int(options.min_stars_k2), blended, fitted, theta_out, covariance, catalog_index, det_pos, directions, before,
         residuals, residual_rad)
     if status != FIT_OK:
         return None
