@@ -12,11 +12,14 @@ Two measurements, both printed:
    against Hipparcos stars, light time and aberration on) is written into a copy of the project; the
    frames are rendered first by ``snakemake -j2`` (timed apart), then ``snakemake -j2`` runs detection to
    fixes from scratch (results/ empty). Printed: frames per second (wall) from detection to fixes, the CPU
-   per frame of each stage (the status table the run writes), the Snakemake overhead — every CPU second
-   of the run (``resource.getrusage`` of the snakemake process and its children) that is not a frame's
-   stage work: Snakemake itself, job start-up, imports, loading the warm context, gathering — per frame
-   and as a share of the total, and sep's detection time on the same frames (each frame read, then sep
-   timed alone) as the yardstick.
+   per frame of each stage (the status table the run writes), and every CPU second of the run
+   (``resource.getrusage`` of the snakemake process and its children) that is not a frame's stage work, per
+   frame and as a share of the total, split (from the ``job CPU`` line each job logs) into the Snakemake
+   overhead — Snakemake's own process (parsing, the DAG, scheduling, its records of every output file) and
+   each job's Python start and script preamble — and opnav's work outside the frames (imports, loading the
+   warm context, gathering the set's tables); and sep's detection time on the same frames (each frame read,
+   then sep timed alone) as the yardstick. A reused work directory (--reuse) first loses Snakemake's records
+   of results/ files, so that the run is from scratch as in a fresh copy.
 
 The frames of the stream: epochs spread evenly over the day of the three ``cruise_earth_moon`` images
 (2027-10-15 12:00 to 10-16 12:00 UTC); the true state of each is the cubic Hermite interpolant of the
@@ -27,7 +30,11 @@ mode), the a-priori position the truth plus (3000, −2000, 1500) km (σ 5000 km
 plus (3, −2, 4) m/s; every other block (camera 1024 × 1024 px over 2°, detection, target ID, fixes,
 phase correction, scene) is the base set's.
 
-    python benchmarks/bench_stream.py [--frames 1000] [--chunk-size 500] [--repeats 30] [--workdir DIR]
+    python benchmarks/bench_stream.py [--frames 1000] [--chunk-size 500] [--repeats 30] [--workdir DIR [--keep]
+                                      [--reuse]]
+
+The load average (``os.getloadavg``) is printed before and after each part: the machine is shared, and
+the frames-per-second figure is wall time.
 
 Needs sep (benchmarks/requirements.txt). The work directory (default: a temporary one, removed at the end
 unless --keep) receives a copy of Snakefile, workflow/, config/, catalogs/, profiles/ and links to the
@@ -107,19 +114,35 @@ def stream_spec(base: dict, frames: int) -> dict:
     return spec
 
 
-def make_project(workdir: Path, frames: int, chunk_size: int) -> Path:
-    """A copy of the project whose config runs only the stream set, with the repository's caches linked."""
-    sys.path.insert(0, str(ROOT / "tests"))
-    from test_workflow import copy_project  # the copy the workflow tests make
+def make_project(workdir: Path, frames: int, chunk_size: int, reuse: bool = False) -> Path:
+    """A copy of the project whose config runs only the stream set, with the repository's caches linked.
 
-    copy_project(ROOT, workdir)
+    ``reuse``: ``workdir`` holds such a copy from an earlier run (--keep): its workflow (Snakefile,
+    workflow/, profiles/) is replaced by the repository's, the stream set rewritten only if it changed
+    (so that its rendered frames stay up to date), and resources/ kept.
+    """
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_workflow import PROJECT_PARTS, copy_project  # the copy the workflow tests make
+
+    set_file = workdir / "config/imagesets" / f"{STREAM_SET}.yaml"
+    if reuse and set_file.exists():
+        kept = set_file.read_bytes(), set_file.stat().st_mtime_ns
+        for part in PROJECT_PARTS:
+            target = workdir / part
+            shutil.rmtree(target) if target.is_dir() else target.unlink(missing_ok=True)
+        copy_project(ROOT, workdir)
+        set_file.write_bytes(kept[0])
+        os.utime(set_file, ns=(kept[1], kept[1]))  # older than its frames, as it was
+    else:
+        copy_project(ROOT, workdir)
     for cache in CACHES:
-        if (ROOT / cache).is_dir():
+        if (ROOT / cache).is_dir() and not (workdir / cache).exists():
             (workdir / cache).parent.mkdir(parents=True, exist_ok=True)
             (workdir / cache).symlink_to(ROOT / cache)
     base = yaml.safe_load((ROOT / "config/imagesets" / f"{BASE_SET}.yaml").read_text())
-    (workdir / "config/imagesets" / f"{STREAM_SET}.yaml").write_text(
-        yaml.safe_dump(stream_spec(base, frames), sort_keys=False, width=200))
+    text = yaml.safe_dump(stream_spec(base, frames), sort_keys=False, width=200)
+    if not set_file.exists() or set_file.read_text() != text:
+        set_file.write_text(text)
     config = yaml.safe_load((workdir / "config/config.yaml").read_text())
     config.update(imagesets=[STREAM_SET], chunk_size=chunk_size)
     (workdir / "config/config.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
@@ -142,8 +165,8 @@ def snakemake(workdir: Path, *targets: str) -> tuple[float, float]:
 
 
 def job_cpu(log_path: Path) -> tuple[float, float, float]:
-    """(process CPU, frames' stage CPU, Python and Snakemake's script preamble CPU), s, of one chunk job, from
-    the line opnav.navigation.log_job_cpu wrote."""
+    """(process CPU, frames' stage CPU, Python and Snakemake's script preamble CPU), s, of one chunk or gathering
+    job, from the line opnav.navigation.log_job_cpu wrote."""
     import re
 
     match = re.search(r"job CPU ([0-9.]+) s: frames ([0-9.]+) s, start-up [0-9.]+ s \(Python and Snakemake's "
@@ -174,9 +197,11 @@ def native_float32(path: Path) -> np.ndarray:
 
 # ---------------------------------------------------------------------------------------------- part 1
 def warm_chain(workdir: Path, repeats: int) -> None:
-    """The chain on the stream's first frame, interleaved with sep on the same pixels (CPU ms, medians)."""
+    """The chain on the stream's first frame, interleaved with sep on the same pixels (CPU ms, medians); then
+    also writing the frame's tables and WCS as a chunk job does (into a scratch directory)."""
     from opnav.imageset import load_imageset
-    from opnav.navigation import ChainContext, run_frame
+    from opnav.navigation import ChainContext, frame_outputs, run_frame
+    from opnav.navigation.chunk import TABLE_KINDS, write_frame_tables
 
     os.chdir(workdir)
     imageset = load_imageset(workdir / "config/imagesets" / f"{STREAM_SET}.yaml")
@@ -185,19 +210,27 @@ def warm_chain(workdir: Path, repeats: int) -> None:
     frame = workdir / "resources" / STREAM_SET / "images" / f"{image_id}.fits"
     pixels = native_float32(frame)
     psf = float(imageset.spec["detection"].get("psf_sigma_px", 1.0))
+    scratch = Path(tempfile.mkdtemp(prefix="bench_stream_tables_"))
+    outputs = frame_outputs([image_id], wcs=[scratch / "frame.wcs"],
+                            **{kind: [scratch / f"{kind}.parquet"] for kind in TABLE_KINDS})[image_id]
+    print(f"\n   load average before part 1: {load_average()}")
     for _ in range(3):  # warm-up: first calls load the catalog, compile, fill caches
         run_frame(context, frame, image_id)
         sep_detect(pixels, psf)
     stages: dict[str, list[float]] = {stage: [] for stage in CHAIN_STAGES[:-1]}
-    sep_ms, totals = [], []
+    sep_ms, totals, writes = [], [], []
     for _ in range(repeats):
         start = time.process_time()
         sep_detect(pixels, psf)
         sep_ms.append(1e3 * (time.process_time() - start))
         result = run_frame(context, frame, image_id)
+        start = time.process_time()
+        write_frame_tables(result, outputs, context.camera)
+        writes.append(1e3 * (time.process_time() - start))
         for stage in stages:
             stages[stage].append(1e3 * result.cpu_s.get(stage, 0.0))
         totals.append(1e3 * sum(result.cpu_s.values()))
+    shutil.rmtree(scratch, ignore_errors=True)
     assert result.status == "ok", result.reason
     sep_median = statistics.median(sep_ms)
     print(f"\n1. Warm chain on one 1024 x 1024 cruise frame ({image_id}: {len(result.detections)} detections, "
@@ -211,19 +244,49 @@ def warm_chain(workdir: Path, repeats: int) -> None:
           f"sep detection {sep_median:.1f} ms")
     print(f"   ratios to sep: all stages {total / sep_median:.2f}x, without reading {without_read / sep_median:.2f}x, "
           f"detection {detect / sep_median:.2f}x")
+    with_write = statistics.median([t + w for t, w in zip(totals, writes)])
+    print(f"   writing the frame's five tables and its WCS {statistics.median(writes):.1f} ms; all stages and writing "
+          f"{with_write:.1f} ms = {with_write / sep_median:.2f}x sep")
+    print(f"   load average after part 1: {load_average()}")
 
 
 # ---------------------------------------------------------------------------------------------- part 2
-def stream(workdir: Path, frames: int) -> None:
+def forget_results(workdir: Path) -> None:
+    """Remove Snakemake's records of results/ files (``.snakemake/metadata``, one file per output named by its
+    path in URL-safe base64) left by an earlier run in a reused work directory: from scratch means none."""
+    import base64
+
+    metadata = workdir / ".snakemake" / "metadata"
+    for record in metadata.glob("*") if metadata.is_dir() else []:
+        if not record.is_file():  # a path too long for one file name is split into directories: left alone
+            continue
+        try:
+            path = base64.urlsafe_b64decode(record.name + "=" * (-len(record.name) % 4)).decode()
+        except ValueError:
+            continue
+        if path.startswith("results/"):
+            record.unlink()
+
+
+def load_average() -> str:
+    """The 1, 5 and 15 minute load averages."""
+    return " ".join(f"{value:.2f}" for value in os.getloadavg())
+
+
+def stream(workdir: Path, frames: int, reused: bool = False) -> None:
     """Render, then detection to fixes by snakemake -j2 from scratch; the figures (module docstring)."""
     from opnav.tables import read_table
 
     images = [f"resources/{STREAM_SET}/images/f{k:04d}.fits" for k in range(frames)]
     render_wall, render_cpu = snakemake(workdir, *images)
     print(f"\n2. Stream of {frames} rendered frames ({BASE_SET} geometry), snakemake -j2")
-    print(f"   rendering: {render_wall:.1f} s wall, {render_cpu:.1f} s CPU ({1e3 * render_cpu / frames:.0f} ms per frame)")
+    print(f"   rendering{' (reused frames: the up-to-date check)' if reused else ''}: {render_wall:.1f} s wall, "
+          f"{render_cpu:.1f} s CPU ({1e3 * render_cpu / frames:.0f} ms per frame)")
     shutil.rmtree(workdir / "results", ignore_errors=True)
+    forget_results(workdir)
+    print(f"   load average before detection to fixes: {load_average()}")
     wall, cpu = snakemake(workdir, f"results/{STREAM_SET}/fixes.parquet", f"results/{STREAM_SET}/status.parquet")
+    print(f"   load average after: {load_average()}")
     status = read_table(workdir / "results" / STREAM_SET / "status.parquet", "status")
     stage_cpu = {stage: status[f"{stage}_cpu_s"].to_numpy() for stage in CHAIN_STAGES}
     work = float(sum(values.sum() for values in stage_cpu.values()))
@@ -233,18 +296,21 @@ def stream(workdir: Path, frames: int) -> None:
     print("   CPU per frame, ms (mean / median): " + ", ".join(
         f"{stage} {1e3 * values.mean():.1f} / {1e3 * np.median(values):.1f}" for stage, values in stage_cpu.items()))
     jobs = [job_cpu(path) for path in sorted((workdir / "logs" / STREAM_SET / "navigate").glob("c*.log"))]
-    preamble = sum(before for _, _, before in jobs)
+    gather = job_cpu(workdir / "logs" / STREAM_SET / "gather.log")
+    preamble = sum(before for _, _, before in jobs) + gather[2]
     opnav_startup = sum(total - in_frames - before for total, in_frames, before in jobs)
-    snakemake_main = cpu - sum(total for total, _, _ in jobs)  # the scheduler and the gathering job
+    opnav_gather = gather[0] - gather[2]
+    snakemake_main = cpu - sum(total for total, _, _ in jobs) - gather[0]  # the scheduler (Snakemake's process)
     overhead = cpu - work
     print(f"   CPU of the whole run {cpu:.1f} s: frame stages {work:.1f} s, everything else {overhead:.1f} s = "
           f"{1e3 * overhead / frames:.1f} ms per frame = {100 * overhead / cpu:.1f} % of the total:")
-    print(f"     Snakemake: the scheduler and the gathering job {snakemake_main:.1f} s, the {len(jobs)} chunk jobs' "
-          f"Python start and script preamble {preamble:.1f} s; together {snakemake_main + preamble:.1f} s = "
+    print(f"     Snakemake: its own process {snakemake_main:.1f} s, the {len(jobs) + 1} jobs' Python start and "
+          f"script preamble {preamble:.1f} s; together {snakemake_main + preamble:.1f} s = "
           f"{1e3 * (snakemake_main + preamble) / frames:.1f} ms per frame = "
           f"{100 * (snakemake_main + preamble) / cpu:.1f} % of the total")
-    print(f"     opnav's start-up in the chunk jobs (imports, the warm context) {opnav_startup:.1f} s = "
-          f"{100 * opnav_startup / cpu:.1f} %")
+    print(f"     opnav outside the frames: the chunk jobs' start-up (imports, the warm context) {opnav_startup:.1f} s, "
+          f"the gathering job {opnav_gather:.1f} s; together {opnav_startup + opnav_gather:.1f} s = "
+          f"{100 * (opnav_startup + opnav_gather) / cpu:.1f} %")
     print(f"   CPU-bound rate on 2 cores: {2 * frames / cpu:.2f} frames per second")
     base = yaml.safe_load((workdir / "config/imagesets" / f"{STREAM_SET}.yaml").read_text())
     psf = float(base["detection"].get("psf_sigma_px", 1.0))
@@ -269,14 +335,17 @@ def main() -> None:
     parser.add_argument("--keep", action="store_true", help="keep the work directory")
     parser.add_argument("--warm-only", action="store_true",
                         help="only part 1, in a work directory a previous run kept (--workdir DIR)")
+    parser.add_argument("--reuse", action="store_true",
+                        help="reuse the frames a previous run rendered in --workdir DIR (kept with --keep): the "
+                             "workflow is copied afresh, the frames stay (their rendering is then up to date)")
     args = parser.parse_args()
     workdir = args.workdir or Path(tempfile.mkdtemp(prefix="bench_stream_"))
     workdir.mkdir(parents=True, exist_ok=True)
     try:
         if not args.warm_only:
-            make_project(workdir, args.frames, args.chunk_size)
+            make_project(workdir, args.frames, args.chunk_size, reuse=args.reuse)
             print(f"work directory {workdir}; {args.frames} frames, chunk size {args.chunk_size}")
-            stream(workdir, args.frames)
+            stream(workdir, args.frames, reused=args.reuse)
         warm_chain(workdir, args.repeats)
     finally:
         if not args.keep and args.workdir is None:

@@ -7,8 +7,11 @@ describes every field. Errors name the file and the field.
 
 from __future__ import annotations
 
+import logging
+import os
 import re
 import warnings
+from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import cache
@@ -23,6 +26,8 @@ from opnav.camera import PinholeCamera, camera_from_dict
 from opnav.errors import InputError
 from opnav.frames import Frame, FramedVector
 from opnav.yaml_files import load_yaml_text, read_yaml
+
+log = logging.getLogger(__name__)
 
 DEFAULT_CENTROID_SIGMA_PX = 0.1
 """1-σ centroid error per axis (px) assumed when neither detections nor the set give one."""
@@ -225,19 +230,74 @@ class ImageSet:
         return path
 
 
-def load_imageset(path: str | Path, root: str | Path | None = None) -> ImageSet:
-    """Read and validate an image-set file. ``root`` defaults to the directory above ``config/``."""
-    path = Path(path)
+def _checked_spec(path: Path) -> dict[str, Any]:
+    """The content of an image-set file, parsed and checked (schema, name, ids, camera, epochs)."""
     spec = read_yaml(path, "image set")
     validate_imageset(spec, str(path))
     if spec["name"] != path.stem:
         raise InputError(f"{path}: field name: {spec['name']!r} must equal the file name {path.stem!r}")
-    ids = [str(image["id"]) for image in spec["images"]]
-    duplicated = sorted({i for i in ids if ids.count(i) > 1})
+    counts = Counter(str(image["id"]) for image in spec["images"])
+    duplicated = sorted(i for i, count in counts.items() if count > 1)
     if duplicated:
         raise InputError(f"{path}: field images: duplicate image id(s) {duplicated}")
     camera_from_dict(spec["camera"], source=f"{path}: camera")
     check_epochs(spec, str(path))
+    return spec
+
+
+WORKFLOW_CACHE_DIR = Path("resources/.imagesets")
+"""The ``cache_dir`` of :func:`load_imageset` in the workflow (relative to the project root: its working
+directory); no image set can be named so (set names have no dot)."""
+
+CHECKED_CACHE_VERSION = 1
+"""Part of the key of :func:`load_imageset`'s cache: raise it when the checks of :func:`_checked_spec` change."""
+
+
+def _cached_checked_spec(path: Path, cache_dir: Path) -> dict[str, Any]:
+    """:func:`_checked_spec` through a cache of checked contents (:func:`load_imageset`)."""
+    import hashlib
+    import json
+
+    try:
+        content = path.read_bytes()
+    except OSError as failure:
+        raise InputError(f"{path}: cannot read image set: {failure.strerror}") from None
+    schema = resources.files("opnav").joinpath("schemas/imageset.schema.yaml").read_bytes()
+    key = hashlib.sha256(b"%d\0%s\0%s" % (CHECKED_CACHE_VERSION, schema, content)).hexdigest()[:32]
+    cached = cache_dir / f"{path.stem}-{key}.json"
+    try:
+        return json.loads(cached.read_text())
+    except (OSError, ValueError):  # absent, or unreadable/partial: checked again below
+        pass
+    spec = _checked_spec(path)
+    text = json.dumps(spec)
+    if json.loads(text) != spec:  # e.g. non-string mapping keys: no faithful JSON copy, not cached
+        return spec
+    try:
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        partial = cached.with_name(f"{cached.name}.{os.getpid()}.part")
+        partial.write_text(text)
+        partial.replace(cached)
+        for stale in cache_dir.glob(f"{path.stem}-*.json"):  # earlier contents of the same file
+            if stale != cached:
+                stale.unlink(missing_ok=True)
+    except OSError as failure:  # a read-only project still loads its sets
+        log.warning("%s: image-set cache not written (%s)", cache_dir, failure)
+    return spec
+
+
+def load_imageset(path: str | Path, root: str | Path | None = None,
+                  cache_dir: str | Path | None = None) -> ImageSet:
+    """Read and validate an image-set file. ``root`` defaults to the directory above ``config/``.
+
+    ``cache_dir`` (the workflow's ``resources/.imagesets``): where the checked content of the file is kept,
+    as JSON named by the SHA-256 of the file's bytes, the schema and :data:`CHECKED_CACHE_VERSION`; a later
+    load of the same bytes reads it instead of parsing and validating the YAML again (1.3 s of CPU for a set
+    of 1000 images, in the Snakemake process and in every chunk job). The cache holds only what these bytes
+    determine: the star catalog and the root are resolved on every load.
+    """
+    path = Path(path)
+    spec = _checked_spec(path) if cache_dir is None else _cached_checked_spec(path, Path(cache_dir))
     if root is None:
         root = path.resolve().parent.parent.parent if path.resolve().parent.name == "imagesets" else Path.cwd()
     root = Path(root).resolve()

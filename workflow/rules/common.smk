@@ -6,7 +6,7 @@ from pathlib import Path
 from snakemake.logging import logger
 
 from opnav.errors import InputError
-from opnav.imageset import load_imageset
+from opnav.imageset import WORKFLOW_CACHE_DIR, load_imageset
 from opnav.tables import remove_corrupt_tables
 
 config["offline"] = str(config["offline"]).strip().lower() != "false"  # `--config offline=false` is a string
@@ -22,7 +22,7 @@ def _load_imagesets():
         path = IMAGESET_DIR / f"{name}.yaml"
         if not path.exists():
             raise InputError(f"config/config.yaml: field imagesets: no image set file {path}")
-        sets[name] = load_imageset(path)
+        sets[name] = load_imageset(path, cache_dir=WORKFLOW_CACHE_DIR)  # checked once per content of the file
     return sets
 
 

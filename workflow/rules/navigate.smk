@@ -45,12 +45,14 @@ for _name in sets_with_source(*IMAGE_SOURCES, "centroids"):
                 ephemerides=ephemeris_files(_name),
                 star_catalog=star_catalog_files(_name),  # a kind-tycho2 set's fetched stars (fetch.smk), online
             output:
+                # the chunk's own tables first: Snakemake finds the producer of a file by trying a rule's outputs
+                # in order (a regex compiled for each one tried), and gather_set asks for these
+                status=f"results/{_name}/chunks/{_chunk}.status.parquet",
+                chunk_fixes=f"results/{_name}/chunks/{_chunk}.fixes.parquet",
                 **({stage: stage_tables(_name, _images, stage) for stage in ("detections", "stars", "attitude",
                                                                               "targets")}
                    if _source != "centroids" else {}),
                 fixes=stage_tables(_name, _images, "fixes"),
-                status=f"results/{_name}/chunks/{_chunk}.status.parquet",
-                chunk_fixes=f"results/{_name}/chunks/{_chunk}.fixes.parquet",
             params:
                 images=list(_images),
                 # the TAN-SIP WCS of every solved frame (not declared: an unsolved frame has none)

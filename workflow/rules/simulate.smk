@@ -14,9 +14,9 @@ for _name in sets_with_source("synthetic"):
                 imageset=str(IMAGESET_DIR / f"{_name}.yaml"),
                 data=imageset_scene_inputs(IMAGESETS[_name]),
             output:
+                manifest=frame_manifest(_name, _chunk),  # first: what the chunk's navigation job asks for (navigate.smk)
                 images=[f"resources/{_name}/images/{image}.fits" for image in _images],
                 truth=[f"resources/{_name}/truth/{image}.parquet" for image in _images],
-                manifest=frame_manifest(_name, _chunk),
             params:
                 images=list(_images),
             log:

@@ -11,14 +11,14 @@ import resource
 
 STARTED = resource.getrusage(resource.RUSAGE_SELF)  # CPU of Python and Snakemake's script preamble so far
 
-from opnav.imageset import load_imageset  # noqa: E402
+from opnav.imageset import WORKFLOW_CACHE_DIR, load_imageset  # noqa: E402
 from opnav.navigation import (ChainContext, frame_outputs, log_job_cpu, read_frame_manifest,  # noqa: E402
                               run_centroid_chunk, run_chunk)
 from opnav.tables import write_table  # noqa: E402
 from opnav.workflow_logging import log_to  # noqa: E402
 
 with log_to(snakemake.log[0]):
-    imageset = load_imageset(snakemake.input.imageset)
+    imageset = load_imageset(snakemake.input.imageset, cache_dir=WORKFLOW_CACHE_DIR)  # checked by the Snakefile
     context = ChainContext.for_imageset(imageset, offline=snakemake.config["offline"])
     images = snakemake.params.images
     outputs = frame_outputs(images, wcs=snakemake.params.wcs, **{kind: getattr(snakemake.output, kind, None)

@@ -5,13 +5,13 @@ One log line per frame (its number in the chunk and the wall time), then the chu
 """
 import time
 
-from opnav.imageset import load_imageset
+from opnav.imageset import WORKFLOW_CACHE_DIR, load_imageset
 from opnav.navigation.manifest import write_frame_manifest
 from opnav.simulate import scene_from_imageset, simulate, write_outputs
 from opnav.workflow_logging import log_to
 
 with log_to(snakemake.log[0]) as log:
-    imageset = load_imageset(snakemake.input.imageset)
+    imageset = load_imageset(snakemake.input.imageset, cache_dir=WORKFLOW_CACHE_DIR)  # checked by the Snakefile
     frames = list(zip(snakemake.params.images, snakemake.output.images, snakemake.output.truth))
     for number, (image, fits_path, truth_path) in enumerate(frames, start=1):
         start = time.perf_counter()

@@ -20,7 +20,10 @@ from pathlib import Path
 
 from opnav.errors import InputError
 from opnav.ephemeris.base import BodyState, EphemerisProvider, normalize_name, shift_epoch_utc, tdb_jd
-from opnav.ephemeris.table import StateTable, TableOptions, TableProvider
+from opnav.lazy import lazy_names
+
+# the table provider (pandas, scipy.interpolate: ~0.8 s) is imported when a set or a caller uses it
+lazy_names(__name__, {name: "opnav.ephemeris.table" for name in ("StateTable", "TableOptions", "TableProvider")})
 
 KINDS = ("de421", "horizons", "table")
 
@@ -46,7 +49,7 @@ def make_provider(spec: Mapping, root: Path = Path(".")) -> EphemerisProvider:
         path = spec.get("path")
         return De421Provider(root / path if path else None)
     if kind == "table":
-        from opnav.ephemeris.table import table_options
+        from opnav.ephemeris.table import TableProvider, table_options
 
         if not spec.get("path"):
             raise InputError("ephemeris: kind 'table' needs a 'path' to the CSV")

@@ -40,7 +40,6 @@ import numpy as np
 import pandas as pd
 from astropy.time import Time
 from numpy.typing import NDArray
-from scipy.interpolate import CubicSpline
 
 from opnav.errors import InputError
 from opnav.ephemeris.base import BodyState, EpochLike, epoch_label, normalize_name, tdb_jd
@@ -209,6 +208,8 @@ class StateTable:
         if n == 2:
             s = (t_s - t[0]) / h
             return (1.0 - s) * track.position_km[0] + s * track.position_km[1], None
+        from scipy.interpolate import CubicSpline  # ~0.8 s to import: only for tracks without velocities
+
         spline = CubicSpline(t, track.position_km, axis=0)
         return np.asarray(spline(t_s), dtype=float), None
 

@@ -9,6 +9,7 @@ converted here: :func:`opnav.image.detect` returns them in opnav's convention.
 
 from __future__ import annotations
 
+import functools
 import logging
 import warnings
 from dataclasses import dataclass, field
@@ -47,11 +48,17 @@ class ImageMetadata:
     integer raster (255 for 8 bit, 65535 for 16 bit: an ADC cannot read above it)."""
     gain_e_per_dn: float | None = None
     """Gain from GAIN/EGAIN, electrons per DN."""
-    wcs: Any = None
-    """astropy.wcs.WCS of the frame when the header has a celestial one (its pixel origin is
-    FITS's: centre of the first pixel at (1, 1), i.e. opnav x = wcs_x − 0.5)."""
     header: dict[str, Any] = field(default_factory=dict)
     """All header cards (FITS) or {} (rasters)."""
+    fits_header: Any = field(default=None, repr=False, compare=False)
+    """The FITS header as read (astropy.io.fits.Header), from which :attr:`wcs` is built; None for rasters."""
+
+    @functools.cached_property
+    def wcs(self) -> Any:
+        """astropy.wcs.WCS of the frame when the header has a celestial one, else None (its pixel origin is
+        FITS's: centre of the first pixel at (1, 1), i.e. opnav x = wcs_x − 0.5). Built on first access
+        (~7 ms for a FITS header: the chain never needs it); an unusable one is logged at WARNING then."""
+        return None if self.fits_header is None else _celestial_wcs(self.fits_header, Path(self.source))
 
 
 @dataclass(frozen=True)
@@ -126,8 +133,8 @@ def _read_fits(path: Path) -> ImageData:
         exptime_s=_first(cards, EXPOSURE_KEYS, float),
         saturation_dn=_first(cards, SATURATION_KEYS, float),
         gain_e_per_dn=_first(cards, GAIN_KEYS, float),
-        wcs=_celestial_wcs(header, path),
         header=cards,
+        fits_header=header,
     )
     return _checked(pixels, mask, metadata)
 

@@ -30,7 +30,7 @@ lazy_names(__name__, {
     "ChunkResult": "opnav.navigation.chunk",
     "FrameOutputs": "opnav.navigation.chunk",
     "frame_outputs": "opnav.navigation.chunk",
-    "log_job_cpu": "opnav.navigation.chunk",
+    "log_job_cpu": "opnav.navigation.status",
     "run_centroid_chunk": "opnav.navigation.chunk",
     "run_chunk": "opnav.navigation.chunk",
     "STAGES": "opnav.navigation.status",

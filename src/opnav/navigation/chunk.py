@@ -14,7 +14,6 @@ written empty (the reason in their metadata) and its status row says why.
 from __future__ import annotations
 
 import logging
-import resource
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -180,23 +179,6 @@ def _stopped(context: ChainContext, image_id: str, stage: str, status: str, reas
 
     return FrameNavigation(empty_table("detections"), empty_table("stars"), None, no_solution_attitude_table(reason),
                            empty_table("targets"), empty_table("fixes"), reason, stage, status)
-
-
-def log_job_cpu(status: pd.DataFrame, at_script_start: Any = None) -> float:
-    """Log this process's CPU time split into start-up and the frames' stages; returns the process CPU, s.
-
-    ``at_script_start``: ``resource.getrusage(RUSAGE_SELF)`` taken on the script's first line, i.e. after
-    Python's start and Snakemake's script preamble; the rest of the start-up is opnav's imports and the warm
-    context. benchmarks/bench_stream.py reads the line.
-    """
-    usage = resource.getrusage(resource.RUSAGE_SELF)
-    total = usage.ru_utime + usage.ru_stime
-    before = 0.0 if at_script_start is None else at_script_start.ru_utime + at_script_start.ru_stime
-    frames = float(sum(status[f"{stage}_cpu_s"].sum() for stage in (*STAGES, "write")))
-    log.info("job CPU %.2f s: frames %.2f s, start-up %.2f s (Python and Snakemake's script preamble %.2f s, "
-             "opnav's imports and the warm context %.2f s)", total, frames, total - frames, before,
-             total - frames - before)
-    return total
 
 
 def _log_summary(context: ChainContext, rows: Sequence[Mapping[str, Any]]) -> None:

@@ -10,6 +10,8 @@ writes one per chunk and gathers them into ``results/S/status.parquet``;
 
 from __future__ import annotations
 
+import logging
+import resource
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -21,6 +23,8 @@ from opnav.tables import columns, conform, empty_table, read_table
 
 if TYPE_CHECKING:
     from opnav.navigation.frame import FrameNavigation
+
+log = logging.getLogger(__name__)
 
 STAGES = ("read", "detect", "starid", "targets", "fixes")
 """The stages of the chain, in order (``read``: the frame file and the epoch check)."""
@@ -63,3 +67,22 @@ def failed_summary(imageset: str, status: pd.DataFrame) -> str:
     first = "; ".join(f"{row.image}: {row.reason}" for row in failed.head(2).itertuples(index=False))
     more = f"; … ({len(failed) - 2} more)" if len(failed) > 2 else ""
     return f"{imageset}: {len(failed)} of {len(status)} frames gave no fix ({kinds}): {first}{more}"
+
+
+def log_job_cpu(status: pd.DataFrame | None, at_script_start: Any = None) -> float:
+    """Log this process's CPU time split into start-up and the frames' stages; returns the process CPU, s.
+
+    ``status``: the status rows of the frames this job ran (None for a job that runs no frame, such as
+    gathering a set: all its CPU is then start-up and its own work). ``at_script_start``:
+    ``resource.getrusage(RUSAGE_SELF)`` taken on the script's first line, i.e. after Python's start and
+    Snakemake's script preamble; the rest of the start-up is opnav's imports and the warm context.
+    benchmarks/bench_stream.py reads the line.
+    """
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    total = usage.ru_utime + usage.ru_stime
+    before = 0.0 if at_script_start is None else at_script_start.ru_utime + at_script_start.ru_stime
+    frames = 0.0 if status is None else float(sum(status[f"{stage}_cpu_s"].sum() for stage in (*STAGES, "write")))
+    log.info("job CPU %.2f s: frames %.2f s, start-up %.2f s (Python and Snakemake's script preamble %.2f s, "
+             "opnav's imports, the warm context and work outside the frames %.2f s)", total, frames,
+             total - frames, before, total - frames - before)
+    return total

@@ -14,17 +14,19 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from scipy.stats import chi2
-
 from opnav.ephemeris.base import normalize_name
 from opnav.errors import InputError
 
 
 @functools.lru_cache(maxsize=256)
 def chi2_quantile(probability: float, dof: int) -> float:
-    """The χ² quantile of ``probability`` with ``dof`` degrees of freedom (scipy), memoized: a pure function
-    that the matching asks for a few times per frame with the same few arguments (each costs ~0.1 ms)."""
-    return float(chi2.ppf(probability, dof))
+    """The χ² quantile of ``probability`` with ``dof`` degrees of freedom, memoized: a pure function
+    that the matching asks for a few times per frame with the same few arguments (each costs ~0.1 ms).
+    ``2·gammaincinv(dof/2, p)``, what ``scipy.stats.chi2.ppf`` computes (identical values), without importing
+    scipy.stats (~0.5 s of every process's start-up)."""
+    from scipy.special import gammaincinv
+
+    return float(2.0 * gammaincinv(dof / 2.0, probability))
 
 
 @dataclass(frozen=True)
