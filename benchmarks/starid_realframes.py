@@ -4,9 +4,9 @@ real night-sky frames with a ``reference.csv`` (image, width, height, ra_deg, de
 Per frame, interleaved: opnav (opnav.image.detect with ``DetectionOptions.star_id()``, as ``opnav starid`` detects
 a frame, then opnav.starid.identify_centroids on the detections' arrays with library defaults, and beside it
 identify_stars on the table) and tetra3rs (its ``extract_centroids``, one thread, then ``solve_from_centroids``),
-each with its own extractor; then tetra3rs and opnav on opnav's centroid list. cedar-solve runs in its own virtual environment
-(benchmarks/.venv-cedar) on the same images with its own ``get_centroids_from_image``, and on opnav's lists. Every
-solver gets the reference field of view with its library's default tolerance ("exact"); opnav then also runs
+each with its own extractor; then tetra3rs and opnav on opnav's centroid list. cedar-solve runs in its own
+virtual environment (benchmarks/.venv-cedar) on the same images with its own ``get_centroids_from_image``, and on
+opnav's lists. Every solver gets the reference field of view with its library's default tolerance ("exact"); opnav then also runs
 with the field of view 5 % high and 5 % low (tolerance 5 %) and with none at all (a 3–30° search), and the peers
 with ±5 % (their ``fov_max_error``) and with none (tetra3rs: 16.5 ± 13.5°; cedar-solve: no estimate).
 
@@ -424,7 +424,8 @@ def _fov_report(frames) -> None:
         peers = _peer_fovs(f.row)
         listed = f.outcomes.get(("tetra3rs", "list"), Outcome())
         cedar_list = f.outcomes.get(("cedar-solve", "list"), Outcome())
-        print(f"    {f.name[-40:]}: reference {f.row['fov_x_deg']:.4f}°; opnav edge {pct(exact.fov_deg, f.row):+.2f} %, "
+        print(f"    {f.name[-40:]}: reference {f.row['fov_x_deg']:.4f}°; opnav edge "
+              f"{pct(exact.fov_deg, f.row):+.2f} %, "
               f"central {pct(exact.fov_central_deg, f.row):+.2f} %, distortion-free fit "
               f"{pct(pin.fov_deg, f.row):+.2f} %; peers' own: "
               + ", ".join(f"{pct(v, f.row):+.2f} %" for v in peers)

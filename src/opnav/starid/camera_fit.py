@@ -487,8 +487,9 @@ def verify_model(candidates, motion_table, epoch_jyear, cos_radius, matrix, thet
 
     Outputs (arrays the caller allocates; per-pair ones with len(candidates) rows, the first n used): the
     fitted A and θ, the covariance (N, N) of θ, each final pair's catalog position, detection position, ICRF
-    direction, whether it was matched before the refit, residual (x, y) px and residual angle, rad. Returns (status, n, σ_sys² px²,
-    stars in the image, Σ π r₀² over them px², detections used); status FIT_OK, FIT_TOO_FEW or FIT_SINGULAR.
+    direction, whether it was matched before the refit, residual (x, y) px and residual angle, rad. Returns (status, n,
+    σ_sys² px², stars in the image, Σ π r₀² over them px², detections used, blended stars left out of the pairs
+    that were matched before the refit); status FIT_OK, FIT_TOO_FEW or FIT_SINGULAR.
     """
     n_candidates = candidates.shape[0]
     kept = np.empty(n_candidates, np.int64)
@@ -520,7 +521,7 @@ def verify_model(candidates, motion_table, epoch_jyear, cos_radius, matrix, thet
     if not _fit(anchor_directions, anchor_star, anchor_det, n_anchor, matrix, theta, camera, det_x, det_y,
                 anchor_variance, prior_mean, prior_inverse, anchor_free, np.int64(4), out_matrix, out_theta, covariance,
                 residuals):
-        return FIT_SINGULAR, 0, 0.0, 0, 0.0, 0
+        return FIT_SINGULAR, 0, 0.0, 0, 0.0, 0, 0
     # 3. the match before the refit
     x, y = np.zeros(n_stars), np.zeros(n_stars)
     model_variance = np.zeros(n_stars)
@@ -541,7 +542,7 @@ def verify_model(candidates, motion_table, epoch_jyear, cos_radius, matrix, thet
     n = _match(x, y, model_variance, inside, det_x, det_y, det_variance, n_det, model_variance0, n_sigma, star_pos,
                det_pos)
     if n < min_stars:
-        return FIT_TOO_FEW, 0, 0.0, n_inside, area_before, n_det
+        return FIT_TOO_FEW, 0, 0.0, n_inside, area_before, n_det, 0
     before_key = np.full(n_stars, -1, np.int64)  # detection each star took before the refit
     previous = np.full(n_stars, -1, np.int64)
     current = np.full(n_stars, -1, np.int64)
@@ -563,7 +564,7 @@ def verify_model(candidates, motion_table, epoch_jyear, cos_radius, matrix, thet
                                         k_sigma, min_stars, work_matrix, work_theta, covariance, residuals, variance,
                                         size)
         if not ok:
-            return FIT_SINGULAR, 0, 0.0, n_inside, area_before, n_det
+            return FIT_SINGULAR, 0, 0.0, n_inside, area_before, n_det, 0
         for i in range(3):
             for j in range(3):
                 out_matrix[i, j] = work_matrix[i, j]
@@ -574,7 +575,7 @@ def verify_model(candidates, motion_table, epoch_jyear, cos_radius, matrix, thet
         n = _match(x, y, model_variance, inside, det_x, det_y, det_variance, n_det, system_variance, n_sigma,
                    star_pos, det_pos)
         if n < min_stars:
-            return FIT_TOO_FEW, 0, 0.0, n_inside, area_before, n_det
+            return FIT_TOO_FEW, 0, 0.0, n_inside, area_before, n_det, 0
         for s in range(n_stars):
             current[s] = -1
         for p in range(n):
@@ -586,36 +587,44 @@ def verify_model(candidates, motion_table, epoch_jyear, cos_radius, matrix, thet
             previous[s] = current[s]
         if settled:
             break
-    # blended stars leave the fit: one more refit (σ_sys and the outlier round) on the others
+    # blended stars leave the fit: one more refit (σ_sys and the outlier round) on the others; those matched
+    # before the refit still count for the chance probability (n_blended_before)
+    n_blended_before = np.int64(0)
     if blended.shape[0] > 0:
         keep = np.int64(0)
         for p in range(n):
             if not blended[kept[star_pos[p]]]:
                 keep += 1
         if min_stars <= keep < n:
+            all_star, all_det = star_pos[:n].copy(), det_pos[:n].copy()
             keep = 0
             for p in range(n):
                 if not blended[kept[star_pos[p]]]:
                     star_pos[keep], det_pos[keep] = star_pos[p], det_pos[p]
                     keep += 1
-            n = keep
-            ok, n, system_variance = _refit(directions, star_pos, det_pos, n, out_matrix, out_theta, camera, det_x,
-                                            det_y, det_variance, prior_mean, prior_inverse, free, n_free,
-                                            system_variance, k_sigma, min_stars, work_matrix, work_theta, covariance,
-                                            residuals, variance, size)
-            if not ok:
-                return FIT_SINGULAR, 0, 0.0, n_inside, area_before, n_det
-            for i in range(3):
-                for j in range(3):
-                    out_matrix[i, j] = work_matrix[i, j]
-            for k in range(N_PARAMS):
-                out_theta[k] = work_theta[k]
+                elif before_key[star_pos[p]] == det_pos[p]:
+                    n_blended_before += 1
+            ok, m, sys_without = _refit(directions, star_pos, det_pos, keep, out_matrix, out_theta, camera, det_x,
+                                        det_y, det_variance, prior_mean, prior_inverse, free, n_free, system_variance,
+                                        k_sigma, min_stars, work_matrix, work_theta, covariance, residuals, variance,
+                                        size)
+            if ok:
+                n, system_variance = m, sys_without
+                for i in range(3):
+                    for j in range(3):
+                        out_matrix[i, j] = work_matrix[i, j]
+                for k in range(N_PARAMS):
+                    out_theta[k] = work_theta[k]
+            else:  # the others alone do not hold the fit: keep every pair
+                n_blended_before = 0
+                for p in range(n):
+                    star_pos[p], det_pos[p] = all_star[p], all_det[p]
     # the final fit on the final pairs (no rejection: they all lie within the tolerance)
     for p in range(n):
         variance[p] = det_variance[det_pos[p]] + system_variance
     if not _fit(directions, star_pos, det_pos, n, out_matrix, out_theta, camera, det_x, det_y, variance, prior_mean,
                 prior_inverse, free, np.int64(8), work_matrix, work_theta, covariance, residuals):
-        return FIT_SINGULAR, 0, 0.0, n_inside, area_before, n_det
+        return FIT_SINGULAR, 0, 0.0, n_inside, area_before, n_det, 0
     for i in range(3):
         for j in range(3):
             out_matrix[i, j] = work_matrix[i, j]
@@ -628,4 +637,4 @@ def verify_model(candidates, motion_table, epoch_jyear, cos_radius, matrix, thet
         pair_directions[p, 0], pair_directions[p, 1], pair_directions[p, 2] = (directions[s, 0], directions[s, 1],
                                                                               directions[s, 2])
         before[p] = before_key[s] == det_pos[p]
-    return FIT_OK, n, system_variance, n_inside, area_before, n_det
+    return FIT_OK, n, system_variance, n_inside, area_before, n_det, n_blended_before

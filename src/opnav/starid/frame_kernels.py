@@ -74,8 +74,9 @@ def usable_centroids(x, y, sigma_px, brightness, excluded, width_px, height_px, 
 
 @njit(cache=True, error_model="numpy")
 def pinhole_directions(x, y, focal_x_px, focal_y_px, center_x_px, center_y_px):
-    """(N, 3) camera-frame unit vectors of pixels (x, y) through a pinhole without distortion (the paper's Eq. 7:
-    S_x' = (c_x − x)/f_x, S_y' = (c_y − y)/f_y, S_u = 1/√(1 + S_x'² + S_y'²), S_v = S_x'·S_u, S_w = S_y'·S_u)."""
+    """(N, 3) camera-frame unit vectors of pixels (x, y) through a pinhole without distortion (the paper's
+    Eq. 7: S_x' = (c_x − x)/f_x, S_y' = (c_y − y)/f_y, S_u = 1/√(1 + S_x'² + S_y'²), S_v = S_x'·S_u,
+    S_w = S_y'·S_u)."""
     n = x.shape[0]
     out = np.empty((n, 3))
     for i in range(n):
@@ -106,8 +107,8 @@ def trial_vectors(vectors_uvw, sigma_rad, rows, scale, model_sigma_rad):
 
 @njit(cache=True, error_model="numpy")
 def _radial_inverse(xd, k1, k2, k3):
-    """x with x·(1 + k₁x² + k₂x⁴ + k₃x⁶) = xd (Newton, started from the first-order inverse), the derivative of
-    that map at x, and False where the model folds over (its slope not positive)."""
+    """x with x·(1 + k₁x² + k₂x⁴ + k₃x⁶) = xd (Newton, started from the first-order inverse), the derivative
+    of that map at x, and False where the model folds over (its slope not positive)."""
     if k1 == 0.0 and k2 == 0.0 and k3 == 0.0:
         return xd, 1.0, True
     x2 = xd * xd

@@ -306,8 +306,8 @@ def solved_camera(camera: PinholeCamera, theta: NDArray[np.float64]) -> PinholeC
 
 def edge_fov(camera: PinholeCamera, rc2: float, axis: int) -> tuple[float, NDArray[np.float64]]:
     """Full field of view edge to edge through the principal point along x (0) or y (1), radial distortion
-    included (tangential terms neglected), degrees, and its gradient in θ (ln g, a₁, a₂, δc; opnav.starid.camera_fit)
-    (the compiled opnav.starid.frame_kernels.edge_fov); raises :class:`DistortionInversionError` where the radial
+    included (tangential terms neglected), degrees, and its gradient in θ (ln g, a₁, a₂, δc;
+    opnav.starid.camera_fit), by the compiled opnav.starid.frame_kernels.edge_fov; raises :class:`DistortionInversionError` where the radial
     model folds over inside the image."""
     d = camera.distortion
     if axis == 0:
@@ -354,7 +354,8 @@ def _camera_solution(camera: PinholeCamera, theta, covariance, system_variance, 
 def verify_candidate(matrix: NDArray, scale: float, anchor_det: NDArray[np.int64], anchor_directions: NDArray,
                      detections: Detections, catalog: StarCatalog, camera: PinholeCamera, epoch_jyear: float,
                      prior: CameraPrior, options: StarIdOptions, expected_chance_hypotheses: float,
-                     method: str, max_probability: float, blended: NDArray[np.bool_] = NO_BLENDS) -> Verification | None:
+                     method: str, max_probability: float,
+                     blended: NDArray[np.bool_] = NO_BLENDS) -> Verification | None:
     """Match, refit and score a candidate (module docstring); the :class:`Verification` when its chance-match
     probability is at most ``max_probability``, else None (also when fewer than ``options.min_stars`` match, the
     fitted camera leaves the window of fields of view, or its distortion folds over inside the image).
@@ -376,7 +377,7 @@ def verify_candidate(matrix: NDArray, scale: float, anchor_det: NDArray[np.int64
     catalog_index, det_pos = np.empty(size, np.int64), np.empty(size, np.int64)
     directions, before, residuals = np.empty((size, 3)), np.empty(size, np.bool_), np.empty((size, 2))
     residual_rad = np.empty(size)
-    status, n, system_variance, n_field, area_before, n_used = verify_model(
+    status, n, system_variance, n_field, area_before, n_used, n_blended_before = verify_model(
         candidates, catalog.motion_table, float(epoch_jyear), math.cos(radius), matrix, theta,
         camera_parameters(camera), detections.x_px, detections.y_px, detections.variance_px2,
         np.array(anchor_det, dtype=np.int64), np.array(anchor_directions, dtype=float, order="C"),
@@ -395,7 +396,7 @@ def verify_candidate(matrix: NDArray, scale: float, anchor_det: NDArray[np.int64
     lo, hi = prior.scale_window
     if not lo / (1 + FOV_SLACK) <= g <= hi * (1 + FOV_SLACK):
         return None
-    k = int(before.sum())
+    k = int(before.sum()) + int(n_blended_before)  # blended stars left the fit, not the count
     p = min(1.0, area_before / float(camera.width_px * camera.height_px))
     probability = min(1.0, max(expected_chance_hypotheses, MIN_EXPECTED_CHANCE_HYPOTHESES) *
                       binomial_tail(k - n_anchor, max(n_used - n_anchor, 0), p))
