@@ -89,6 +89,9 @@ def _detections(path: Path) -> tuple[object, str | None, object]:
         from opnav.image.run import detect_file
     except ImportError:
         raise InputError(f"{path}: frames need opnav.image, which is not installed; give a detections table") from None
+    from opnav.compile_ahead import compile_star_id_ahead
+
+    compile_star_id_ahead()  # a fresh installation: star ID's loops compile in a second process beside detection's
     result = detect_file(path, DetectionOptions.star_id())  # the brightest objects that can be stars (docs/image.md)
     return result.table, result.metadata.get("opnav.date_obs") or None, read_image(path).metadata.wcs
 

@@ -126,6 +126,10 @@ def run_chunk(context: ChainContext, frames: Mapping[str, Path], outputs: Mappin
     unreadable is recorded as ``bad_input`` like any other bad frame.
     """
     rows, fixes = [], []
+    if frames:
+        from opnav.compile_ahead import compile_star_id_ahead
+
+        compile_star_id_ahead()  # a fresh installation: star ID's loops compile beside detection's (2 cores)
     for image_id, frame in frames.items():
         try:
             prior = header_prior((metadata or {}).get(image_id), context)

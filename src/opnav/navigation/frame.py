@@ -182,6 +182,9 @@ def navigate(frame: str | Path | np.ndarray, imageset: ImageSet | str | Path, im
         if not isinstance(imageset, ImageSet):
             imageset = load_imageset(imageset)
         context = ChainContext.for_imageset(imageset, offline=offline)
+    from opnav.compile_ahead import compile_star_id_ahead
+
+    compile_star_id_ahead()  # a fresh installation: star ID's loops compile beside detection's (2 cores)
     result = run_frame(context, frame, image_id)
     if result.status in (BAD_INPUT, ERROR) and result.error is not None:
         raise result.error
