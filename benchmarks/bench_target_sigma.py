@@ -21,7 +21,7 @@ seed to seed (per-frame mean: a bias of the centroid model) and the noise scatte
 median σ.
 
     python benchmarks/bench_target_sigma.py [--imageset config/imagesets/aster_cruise_synth.yaml]
-                                            [--frames 20] [--seeds 8] [--csv out.csv]
+                                            [--frames 20] [--seeds 8] [--prefix sa_] [--csv out.csv]
 """
 
 import os
@@ -79,11 +79,11 @@ def phase_model_centroid(scene, body) -> tuple[float, float]:
     return float(np.squeeze(x)), float(np.squeeze(y))
 
 
-def measure(imageset_path: str, frames: int, seeds: int) -> pd.DataFrame:
+def measure(imageset_path: str, frames: int, seeds: int, prefix: str = "") -> pd.DataFrame:
     imageset = load_imageset(imageset_path)
     root = Path(imageset.root) if getattr(imageset, "root", None) else Path(".")
     skip = fault_images(root)
-    ids = [image.id for image in imageset.images if image.id not in skip]
+    ids = [image.id for image in imageset.images if image.id not in skip and image.id.startswith(prefix)]
     chosen = ids[::max(1, len(ids) // frames)][:frames]
     options = DetectionOptions.from_mapping(imageset.spec.get("detection"), "detection")
     rows = []
@@ -153,10 +153,11 @@ def main() -> None:
     parser.add_argument("--imageset", default="config/imagesets/aster_cruise_synth.yaml")
     parser.add_argument("--frames", type=int, default=20, help="frames of the set (evenly spaced, faults left out)")
     parser.add_argument("--seeds", type=int, default=8, help="noise realisations per frame")
+    parser.add_argument("--prefix", default="", help="only the images whose id starts with this (e.g. sa_)")
     parser.add_argument("--csv", help="write every measurement to this CSV")
     args = parser.parse_args()
     start = time.process_time()
-    table = measure(args.imageset, args.frames, args.seeds)
+    table = measure(args.imageset, args.frames, args.seeds, args.prefix)
     if args.csv:
         table.to_csv(args.csv, index=False)
     pd.set_option("display.width", 200)

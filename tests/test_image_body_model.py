@@ -98,3 +98,19 @@ def test_the_saturated_crescent_fit_is_corrected_by_its_forward_model():
     assert np.all(np.abs(analytic) > 3 * sigma[:, 0])  # the first-moment correction is off by many σ
     assert np.sqrt(np.mean((chain / sigma) ** 2)) < 2.0
     assert np.all(np.abs(chain) < 0.004)
+
+
+def test_unsaturated_or_given_centroids_keep_the_analytic_correction():
+    from opnav.image.options import DetectionOptions
+
+    camera, centre, radius_km, sun_dir = _crescent_scene(0.3, 90.0, 30.4, 31.6)
+    col0, row0, stamp = disk_stamp(camera, centre, radius_km, sun_dir, "lambert", 0.7, 3.0e5, 30.4, 31.6, 0.3)
+    signal = np.zeros((64, 64))
+    signal[row0:row0 + stamp.shape[0], col0:col0 + stamp.shape[1]] += stamp
+    detector = DetectorOptions(psf_sigma_px=0.7, full_well_e=1.5e5, gain_e_per_dn=3.0)
+    opts = DetectionOptions(saturation_dn=50100.0, gain_e_per_dn=3.0, psf_sigma_px=0.7)
+    table = detect(read_out(signal, detector, 0.5, 40.0, 1).pixels_dn, options=opts)
+    assert not table.iloc[0]["saturated"]
+    assert fit_phase_correction_px(table, 0, opts, 0.3, math.radians(90.0), 0.1, 0.0) is None
+    given = table[["det_id", "x_px", "y_px", "sigma_x_px", "sigma_y_px"]]  # a table of given centroids
+    assert fit_phase_correction_px(given, 0, opts, 0.3, math.radians(90.0), 0.1, 0.0) is None

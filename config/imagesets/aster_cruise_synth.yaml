@@ -60,7 +60,7 @@ od:
   dynamics:
     srp: {area_to_mass_m2_kg: 0.01, reflectivity_cr: 1.3}
     thrust: catalogs/aster_cruise/sep_thrust.csv
-  centroid_sigma_floor_px: 0.01
+  centroid_sigma_floor_px: 0.0
 images:
 - id: em_20260725T18
   epoch_utc: '2026-07-25T18:00:00'

@@ -34,10 +34,11 @@ SATURATION_NOISE_MARGIN = 3.0
 """A pixel within this many background-noise σ of ``saturation_dn`` counts as saturated: a pixel
 at full well reads below it whenever its read noise is negative."""
 
-EXTRA_COLUMNS = ("flag", "centroid_method", "psf_sigma_px")
+EXTRA_COLUMNS = ("flag", "centroid_method", "psf_sigma_px", "n_saturated")
 """Columns after the schema's: ``flag`` (ok, hot_pixel, cosmic_ray), ``centroid_method``
 (gauss, com, brightness = centre of brightness of an extended object), ``psf_sigma_px``
-(fitted Gaussian σ, px; NaN without a fit)."""
+(fitted Gaussian σ, px; NaN without a fit), ``n_saturated`` (saturated pixels of the object, bleed trail
+included; what the forward model of a saturated body's fit matches, opnav.image.body_model)."""
 
 
 def detect(pixels: np.ndarray, mask: np.ndarray | None = None, options: DetectionOptions | None = None,
@@ -113,6 +114,7 @@ def detect(pixels: np.ndarray, mask: np.ndarray | None = None, options: Detectio
         "flag": flag,
         "centroid_method": np.where(use_fit, "gauss", np.where(extended, "brightness", "com")),
         "psf_sigma_px": fit_sigma,
+        "n_saturated": com.n_saturated.astype(np.int64),
     }
     bad = output & ~(np.isfinite(columns_out["x_px"]) & np.isfinite(columns_out["y_px"]))
     if bad.any():
@@ -186,6 +188,7 @@ def empty_detections() -> pd.DataFrame:
     table["flag"] = pd.Series(dtype=object)
     table["centroid_method"] = pd.Series(dtype=object)
     table["psf_sigma_px"] = pd.Series(dtype="float64")
+    table["n_saturated"] = pd.Series(dtype="int64")
     return table[columns("detections") + list(EXTRA_COLUMNS)]
 
 

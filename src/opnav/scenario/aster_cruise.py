@@ -329,9 +329,11 @@ def od_block(prior: APriori) -> dict:
     }
 
 
-CENTROID_SIGMA_FLOOR_PX = 0.01
-"""Smallest centroid σ the OD assumes, px: the phase-corrected saturated Earth is measured to ~0.01 px while its
-detection σ says 0.001 px (docs/scenario.md)."""
+CENTROID_SIGMA_FLOOR_PX = 0.0
+"""Smallest centroid σ the OD assumes, px: none. The targets' σ of the chain is honest on these frames (the
+saturated Earth's phase correction and σ from the forward model of its Gaussian fit, opnav.image.body_model;
+benchmarks/bench_target_sigma.py: error/σ RMS 0.96 Earth, 0.94 Moon over 20 frames × 6 seeds); a floor would only
+down-weight them (0.01 px made the OD's post-fit normalized RMS 0.52; docs/scenario.md)."""
 
 THRUST_HEADER = """# Known solar-electric thrust arc of the aster_cruise_synth scenario (NOT ASTER's real thrust plan, which is
 # not published): 40 mN on a 500 kg probe (8e-8 km/s^2) along the heliocentric velocity of the aimed ballistic arc,
