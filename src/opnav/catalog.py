@@ -56,12 +56,12 @@ import hashlib
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 from astropy.time import Time
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
 from opnav.errors import InputError
 from opnav.frames import radec_deg_to_unit, unit_to_radec_deg
@@ -155,7 +155,9 @@ class StarCatalog:
         return radec_deg_to_unit(self.ra_deg, self.dec_deg)
 
     @functools.cached_property
-    def _tree(self) -> cKDTree:
+    def _tree(self) -> Any:
+        from scipy.spatial import cKDTree  # imported on first use: loading a set (the Snakefile) needs no tree
+
         return cKDTree(self._reference_unit if len(self) else np.zeros((0, 3)))
 
     @functools.cached_property
@@ -344,6 +346,8 @@ def parse_gaia_merged(path: Path, hipparcos: pd.DataFrame) -> pd.DataFrame:
                       hipparcos["pm_dec_mas_yr"].to_numpy(), hipparcos["mag"].to_numpy(),
                       hipparcos["ref_epoch_jyear"].to_numpy())
     hip_2016 = hip.directions_icrf(GAIA_DR3_EPOCH_JYEAR)
+    from scipy.spatial import cKDTree
+
     tree = cKDTree(radec_deg_to_unit(out["ra_deg"].to_numpy(), out["dec_deg"].to_numpy()))
     chord = 2.0 * np.sin(np.radians(GAIA_HIP_MATCH_RADIUS_ARCSEC / 3600.0) / 2.0)
     distance, nearest = tree.query(hip_2016, distance_upper_bound=chord)
