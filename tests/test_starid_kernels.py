@@ -181,3 +181,24 @@ def test_band_cone_holds_every_star_of_the_cone():
         exact = np.flatnonzero(units @ centre >= np.cos(radius))
         assert np.all(np.diff(got) > 0)
         assert np.isin(exact, got).all()
+
+
+def test_blended_stars_are_those_a_neighbour_can_pull():
+    """opnav.starid.resources.blended_stars: a star is blended when a catalog neighbour within blend_radius_px can
+    pull its centroid by more than blend_pull_px (separation × F_n / (F + F_n)); far or much fainter neighbours do
+    not count, and the test can be turned off."""
+    from opnav.catalog import StarCatalog
+    from opnav.starid.resources import blended_stars
+
+    camera = PinholeCamera.from_fov(1000, 1000, 10.0)
+    pixel_deg = np.degrees(camera.pixel_scale_rad)
+    # (RA offset in px, magnitude): an equal pair 2 px apart, a bright star with a 5-mag-fainter neighbour 3 px
+    # away (pull on the bright one 0.03 px, on the faint one 2.97 px), an equal pair 10 px apart, a lone star
+    offsets = [(0.0, 5.0), (2.0, 5.0), (100.0, 4.0), (103.0, 9.0), (200.0, 5.0), (210.0, 5.0), (400.0, 5.0)]
+    n = len(offsets)
+    ra = np.array([dx * pixel_deg for dx, _ in offsets])
+    catalog = StarCatalog("pairs", np.array([f"S{i}" for i in range(n)], dtype=object), ra, np.zeros(n),
+                          np.zeros(n), np.zeros(n), np.array([m for _, m in offsets]), np.full(n, 2000.0))
+    flags = blended_stars(catalog, catalog, camera, StarIdOptions())
+    assert flags.tolist() == [True, True, False, True, False, False, False]
+    assert not blended_stars(catalog, catalog, camera, StarIdOptions(blend_radius_px=0.0)).any()
