@@ -38,7 +38,7 @@ from scipy.special import erf
 
 from opnav.errors import InputError
 from opnav.image.centroid import fit_gaussians
-from opnav.image.detect import SATURATION_NOISE_MARGIN
+from opnav.image.detect import SATURATION_NOISE_MARGIN, saturated_flux_guess_factor
 from opnav.simulate.detector import bleed
 
 log = logging.getLogger(__name__)
@@ -200,9 +200,11 @@ class BodyImageModel:
         weights = stamp[rows, cols]
         x0 = self.col0 + c_lo + 0.5 + float((cols * weights).sum() / weights.sum())
         y0 = self.row0 + r_lo + 0.5 + float((rows * weights).sum() / weights.sum())
+        summed = float(model[model > detector.threshold_sigma * detector.noise_dn].sum())  # detect's first guess
+        flux0 = summed * (saturated_flux_guess_factor(detector.bleed_axis) if saturated.any() else 1.0)
         fit = fit_gaussians(stamp[None], valid[None], np.full((1,) + stamp.shape, detector.noise_dn ** 2),
                             np.array([self.row0 + r_lo]), np.array([self.col0 + c_lo]), np.array([[x0]]),
-                            np.array([[y0]]), np.array([[flux_dn]]), np.array([self.psf_sigma_px]),
+                            np.array([[y0]]), np.array([[flux0]]), np.array([self.psf_sigma_px]),
                             gain_e_per_dn=detector.gain_e_per_dn)
         if not fit.ok[0]:
             return None

@@ -278,7 +278,7 @@ def _fit_all(opts: DetectionOptions, seg, residual, background, valid, saturated
     rest = good.copy()
     rest[batch] = False
     isolated = batch
-    flux0 = np.maximum(com.flux * np.where(is_saturated, 2.0, 1.0), 1.0)
+    flux0 = np.maximum(com.flux * np.where(is_saturated, saturated_flux_guess_factor(opts.bleed_axis), 1.0), 1.0)
     fit_regions(frame, np.flatnonzero(rest), seg.component, seg.peak_row, seg.peak_col,
                 (com.row_min, com.row_max, com.col_min, com.col_max), flux0, radius, sigma0, opts.gain_e_per_dn,
                 opts.max_iterations, fits)
@@ -288,6 +288,15 @@ def _fit_all(opts: DetectionOptions, seg, residual, background, valid, saturated
             log.info("detect: no gain given; photon noise of the frame's fits: gain %.3g e-/DN",
                      1.0 / inv_gain if inv_gain > 0 else float("inf"))
     return fits
+
+
+def saturated_flux_guess_factor(bleed_axis: str) -> float:
+    """First guess of a saturated object's total flux over its summed signal: 1 when charge bleeds (blooming
+    conserves charge, so the core and its trail hold the whole flux; Janesick 2001, Scientific CCDs, §"blooming"),
+    2 when the excess is clipped and lost (``bleed_axis`` none). A guess twice the flux sent 3 of 6 noise
+    realisations of the aster_cruise_synth Earth (45-60 full wells, column bleed) to a wing fit 0.1-0.26 px off
+    with a PSF σ of 0.78-1.06 px instead of 0.73 (benchmarks/bench_target_sigma.py frames)."""
+    return 2.0 if bleed_axis == "none" else 1.0
 
 
 def _psf_reference(opts, fits: ObjectFits, is_saturated, blended, good) -> float:
