@@ -195,9 +195,9 @@ class ImageSet:
 
     def image(self, image_id: str) -> ImageSpec:
         """The image with id ``image_id``; InputError naming the set when absent."""
-        for image in self.images:
-            if image.id == image_id:
-                return image
+        for block in self.spec["images"]:  # the blocks, not :attr:`images`: one ImageSpec, not one per image
+            if str(block["id"]) == image_id:
+                return ImageSpec(str(block["id"]), str(block["epoch_utc"]), block)
         raise InputError(f"{self.path}: no image with id {image_id!r}")
 
     def with_image_fields(self, image_id: str, **fields: Any) -> ImageSet:
