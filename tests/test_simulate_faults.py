@@ -129,6 +129,9 @@ def test_disk_stamp_sums_agree_sample_by_sample_and_on_the_grid(monkeypatch, rad
     radius_px = math.asin(radius_km / 1.0e8) / camera.pixel_scale_rad
     sun = np.array([0.3, 0.9, 0.1]) / np.linalg.norm([0.3, 0.9, 0.1])
     args = (camera, centre, radius_km, sun, "lambert", 0.7, 1.0e5, float(x), float(y), radius_px)
+    # both paths draw the same samples; a sub-pixel disk (the Moon here, 0.16 px) is sampled 400 times per
+    # pixel side by default, which the grid path (never taken for such a disk) would blur for 80 s
+    monkeypatch.setattr(photometry, "SAMPLES_PER_RADIUS", 8)
     direct = photometry.disk_stamp(*args)[2]
     monkeypatch.setattr(photometry, "DIRECT_DISK_LIMIT", 0.0)
     grid = photometry.disk_stamp(*args)[2]
