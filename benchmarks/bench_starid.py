@@ -119,8 +119,9 @@ def make_frames(cam: BenchCamera, catalog, n: int, seed: int):
 
 def rendered_frames(cam: BenchCamera, n: int, seed: int):
     """Frames rendered by opnav.simulate (stars to the limit + 1 mag, PSF, photon/read noise, 0–5 hot pixels,
-    0–2 cosmic rays), detected by opnav.image.detect, then up to 20 % of the detections dropped."""
-    from opnav.image import detect
+    0–2 cosmic rays), detected by opnav.image.detect with ``DetectionOptions.star_id()`` (as ``opnav starid``),
+    then up to 20 % of the detections dropped."""
+    from opnav.image import DetectionOptions, detect
     from opnav.simulate import parse_scene, simulate
     rng = np.random.default_rng(seed)
     camera = cam.camera
@@ -139,7 +140,7 @@ def rendered_frames(cam: BenchCamera, n: int, seed: int):
                              "cosmic_rays": {"count": int(rng.integers(0, 3))}},
                 "seed": int(rng.integers(1 << 30))}
         sim = simulate(parse_scene(spec, source=f"bench frame {k}", root=ROOT))
-        det = detect(sim.pixels)
+        det = detect(sim.pixels, options=DetectionOptions.star_id())
         truth_stars = sim.truth[(sim.truth["kind"] == "star") & (sim.truth["mag"] <= cam.mag_limit)]
         n_drop = int(np.floor(rng.uniform(0, 0.2) * len(det)))
         det = det.iloc[np.sort(rng.permutation(len(det))[n_drop:])].reset_index(drop=True)
