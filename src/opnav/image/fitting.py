@@ -99,7 +99,9 @@ class ObjectFits:
         usual = each <= POOL_OUTLIER_FACTOR * typical  # not saturated, blended or misshapen
         pooled = max(float(excess[usual].sum() / factor[usual].sum()), 0.0)
         fitted = np.flatnonzero(np.isfinite(self.variance_parts[:, 0]))
-        own = np.where(self.photon_factor[fitted] > 0, self.excess_chi2[fitted] / self.photon_factor[fitted], 0.0)
+        factor_fitted = self.photon_factor[fitted]
+        own = np.divide(self.excess_chi2[fitted], factor_fitted, out=np.zeros(fitted.size),
+                        where=np.nan_to_num(factor_fitted) > 0)
         inv_gain = np.where(own > POOL_OUTLIER_FACTOR * typical, own, pooled)
         parts = self.variance_parts[fitted]
         for column, name in enumerate(("sigma_x_px", "sigma_y_px", "sigma_flux")):
