@@ -231,3 +231,27 @@ def test_centre_of_mass_one_pixel_wide_gets_the_pixel_quantization_sigma():
     assert x == pytest.approx(0.5) and y == pytest.approx(11.5)
     assert sigma_x == pytest.approx(1.0 / np.sqrt(12.0))
     assert 0 < sigma_y < 0.1
+
+
+@pytest.mark.parametrize("shape", [(37, 100), (608, 808)])
+def test_frame_buffers_are_separate_views_of_one_block_and_maps_match(shape):
+    """detect's frame-sized arrays share one allocation without overlapping, and a map written into the
+    reused padded buffer equals the freshly allocated one."""
+    from opnav.image.background import make_mesh
+    from opnav.image.segment import FrameBuffers
+
+    mesh = make_mesh(*shape, 16 if min(shape) < 64 else 64)
+    buffers = FrameBuffers.allocate(mesh)
+    arrays = [buffers.residual, buffers.filtered, buffers.above, buffers.labels, buffers.padded_map]
+    assert [a.dtype for a in arrays] == [np.float32, np.float32, bool, np.int32, np.float32]
+    assert all(a.shape == shape for a in arrays[:4]) and buffers.padded_map.shape == mesh.padded_shape
+    assert all(a.flags.c_contiguous for a in arrays)
+    for i, a in enumerate(arrays):
+        assert all(not np.shares_memory(a, b) for b in arrays[i + 1:])
+    values = np.random.default_rng(1).normal(size=(mesh.ny, mesh.nx))
+    buffers.padded_map[:] = np.nan
+    in_buffer = mesh.to_pixels(values, copy=False, out=buffers.padded_map)
+    assert np.shares_memory(in_buffer, buffers.padded_map)
+    np.testing.assert_array_equal(in_buffer, mesh.to_pixels(values))
+    with pytest.raises(ValueError, match="out of shape"):
+        mesh.to_pixels(values, out=buffers.residual)

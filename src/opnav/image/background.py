@@ -79,6 +79,12 @@ class Mesh:
     map_step: int
     """Spacing of the grid on which maps are evaluated exactly, px."""
 
+    @property
+    def padded_shape(self) -> tuple[int, int]:
+        """Shape of the array a map is cut from (:meth:`grid_to_pixels`): the coarse grid × ``map_step``."""
+        step = self.map_step
+        return ((-(-self.height // step) + 2) * step, (-(-self.width // step) + 2) * step)
+
     def spline_weights(self, axis: int, positions: np.ndarray) -> np.ndarray:
         """(n, cells) weights of the cells of ``axis`` (0 rows, 1 columns) at pixel coordinates ``positions``
         (opnav convention: pixel centres at +0.5)."""
@@ -102,9 +108,10 @@ class Mesh:
         cols = (np.arange(self.nx)[:, None] * self.cell_cols + np.arange(0, self.cell_cols, self.step)).ravel()
         return _bilinear(_bilinear(grid, rows, self.map_step).T, cols, self.map_step).T
 
-    def to_pixels(self, values: np.ndarray, copy: bool = True) -> np.ndarray:
-        """(ny, nx) cell values → (height, width) float32 map (a view into a larger array unless ``copy``)."""
-        return self.grid_to_pixels(self.coarse_grid(values), copy)
+    def to_pixels(self, values: np.ndarray, copy: bool = True, out: np.ndarray | None = None) -> np.ndarray:
+        """(ny, nx) cell values → (height, width) float32 map (a view into a larger array unless ``copy``;
+        ``out`` as :meth:`grid_to_pixels`)."""
+        return self.grid_to_pixels(self.coarse_grid(values), copy, out)
 
     def grid_at(self, grid: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Values of :meth:`grid_to_pixels` at numpy pixels (rows, cols) (float64)."""
@@ -115,12 +122,19 @@ class Mesh:
         return ((1 - fu) * ((1 - fv) * grid[m, n] + fv * grid[m, n + 1])
                 + fu * ((1 - fv) * grid[m + 1, n] + fv * grid[m + 1, n + 1]))
 
-    def grid_to_pixels(self, grid: np.ndarray, copy: bool = True) -> np.ndarray:
-        """A :meth:`coarse_grid` → (height, width) float32 map by bilinear interpolation (OpenCV)."""
+    def grid_to_pixels(self, grid: np.ndarray, copy: bool = True, out: np.ndarray | None = None) -> np.ndarray:
+        """A :meth:`coarse_grid` → (height, width) float32 map by bilinear interpolation (OpenCV).
+
+        ``out``: a float32 array of :attr:`padded_shape` the map is written into and cut from (a buffer reused
+        for several maps, opnav.image.segment.FrameBuffers), instead of a new one.
+        """
         step = self.map_step
         # OpenCV's sample m of a resize to m_size·step px stands at (m + 0.5)·step px of its output, here
         # at (m − 0.5)·step px of the frame: the frame is the output less one step on each side
-        image = cv2.resize(grid, (grid.shape[1] * step, grid.shape[0] * step), interpolation=cv2.INTER_LINEAR)
+        size = (grid.shape[1] * step, grid.shape[0] * step)
+        if out is not None and (out.shape != size[::-1] or out.dtype != np.float32):
+            raise ValueError(f"grid_to_pixels: out of shape {out.shape} {out.dtype}, not {size[::-1]} float32")
+        image = cv2.resize(grid, size, dst=out, interpolation=cv2.INTER_LINEAR)
         view = image[step:step + self.height, step:step + self.width]
         return np.ascontiguousarray(view) if copy else view
 

@@ -25,7 +25,7 @@ from opnav.image.background import estimate_background
 from opnav.image.components import measure_objects
 from opnav.image.fitting import FrameArrays, ObjectFits, fit_isolated, fit_regions
 from opnav.image.options import DetectionOptions
-from opnav.image.segment import find_objects, or_dummy, sharp_peaks
+from opnav.image.segment import FrameBuffers, find_objects, or_dummy, sharp_peaks
 from opnav.tables import columns, empty_table
 
 log = logging.getLogger(__name__)
@@ -64,14 +64,16 @@ def detect(pixels: np.ndarray, mask: np.ndarray | None = None, options: Detectio
     valid = _valid_pixels(frame, mask)
     background = estimate_background(frame, None if valid is None else ~valid, mesh_px=opts.mesh_px,
                                      mesh_filter=opts.mesh_filter, clip_sigma=opts.clip_sigma)
-    residual = frame - background.mesh.to_pixels(background.level_mesh, copy=False)
+    buffers = FrameBuffers.allocate(background.mesh)
+    residual = np.subtract(frame, background.mesh.to_pixels(background.level_mesh, copy=False,
+                                                            out=buffers.padded_map), out=buffers.residual)
     if valid is not None:
         residual[~valid] = 0.0
     saturated = _saturated_pixels(frame, background, valid, opts.saturation_dn)
     seg = find_objects(residual, background, valid, saturated, threshold_sigma=opts.threshold_sigma,
                        min_area_px=opts.min_area_px, filter_sigma_px=opts.filter_sigma_px, deblend=opts.deblend,
                        deblend_contrast=opts.deblend_contrast, deblend_nsigma=opts.deblend_nsigma,
-                       clip_sigma=opts.clip_sigma)
+                       clip_sigma=opts.clip_sigma, buffers=buffers)
     if seg.component.size == 0:
         log.info("detect: no object above %.1f σ of the background (noise %.4g DN)", opts.threshold_sigma,
                  background.global_rms)
