@@ -58,3 +58,16 @@ def test_a_corrupt_cache_file_is_checked_again(project, tmp_path):
     cached.write_text(cached.read_text()[:100])  # truncated
     assert load_imageset(project, cache_dir=cache).spec == reference.spec
     assert load_imageset(project, cache_dir=cache).spec == reference.spec
+
+
+def test_scene_inputs_are_listed_without_importing_the_simulator():
+    """The Snakefile lists each synthetic set's rendering inputs at every start: opnav.simulate (0.8 s) stays out."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from opnav.imageset import load_imageset; "
+            "print(load_imageset('config/imagesets/paper_sim_image.yaml').scene_inputs); "
+            "print('opnav.simulate' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    assert out.splitlines() == ["['catalogs/paper_sim/table1_centroids.csv', 'catalogs/paper_sim/table2_stars.csv', "
+                                "'catalogs/paper_sim/table3_targets.csv']", "False"]

@@ -193,6 +193,29 @@ class ImageSet:
         """The set's images, in file order."""
         return [ImageSpec(str(block["id"]), str(block["epoch_utc"]), block) for block in self.spec["images"]]
 
+    @property
+    def scene_inputs(self) -> list[str]:
+        """Files a synthetic set's rendering reads (table catalog, ephemeris table, attitude-fit tables), as written
+        in the set (relative to the project root), for the workflow's ``input:`` (here, not in opnav.simulate:
+        the Snakefile asks for them and importing the simulator costs 0.8 s)."""
+        paths = []
+        catalog = self.spec.get("star_catalog") or {}
+        if catalog.get("kind") == "table" and catalog.get("path"):
+            paths.append(str(catalog["path"]))
+        ephemeris = self.spec.get("ephemeris") or {}
+        if ephemeris.get("path"):
+            paths.append(str(ephemeris["path"]))
+        blocks = [self.spec.get("scene") or {}] + [image.spec.get("scene") or {} for image in self.images]
+        for block in blocks:
+            fit = (block.get("attitude") or {}).get("fit") or {}
+            paths += [str(fit[key]) for key in ("centroids", "catalog") if key in fit]
+            stars = block.get("stars") or {}
+            if stars.get("catalog") and str(stars["catalog"]).lower() not in ("hipparcos", "gaia"):
+                paths.append(str(stars["catalog"]))
+            if (block.get("ephemeris") or {}).get("path"):
+                paths.append(str(block["ephemeris"]["path"]))
+        return sorted(set(paths))
+
     def image(self, image_id: str) -> ImageSpec:
         """The image with id ``image_id``; InputError naming the set when absent."""
         for block in self.spec["images"]:  # the blocks, not :attr:`images`: one ImageSpec, not one per image

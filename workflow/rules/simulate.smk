@@ -1,7 +1,6 @@
 # Simulation: synthetic frames and their truth tables for `source: synthetic` image sets (docs/scene.md),
 # rendered in chunks of `chunk_size` frames, one job per chunk (docs/overview.md), a log line per frame; each
 # chunk also writes its frame manifest, the one input of the chunk's navigation job (opnav.navigation.manifest).
-from opnav.simulate.scene import imageset_scene_inputs
 
 
 for _name in sets_with_source("synthetic"):
@@ -12,7 +11,7 @@ for _name in sets_with_source("synthetic"):
                 f"render_{_name}_{_chunk}"
             input:
                 imageset=str(IMAGESET_DIR / f"{_name}.yaml"),
-                data=imageset_scene_inputs(IMAGESETS[_name]),
+                data=IMAGESETS[_name].scene_inputs,
             output:
                 manifest=frame_manifest(_name, _chunk),  # first: what the chunk's navigation job asks for (navigate.smk)
                 images=[f"resources/{_name}/images/{image}.fits" for image in _images],

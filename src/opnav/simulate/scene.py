@@ -375,25 +375,3 @@ def scene_from_imageset(imageset: Any, image_id: str) -> Scene:
         raise InputError(f"{imageset.path}: source is {imageset.source!r}; only 'synthetic' sets are rendered")
     spec = scene_spec_from_imageset(imageset, image_id)
     return parse_scene(spec, source=f"{imageset.path}: image {image_id}: scene", root=imageset.root)
-
-
-def imageset_scene_inputs(imageset: Any) -> list[str]:
-    """Files a synthetic set's rendering reads (table catalog, ephemeris table, attitude-fit tables), as written
-    in the set (relative to the project root), for the workflow's ``input:``."""
-    paths = []
-    catalog = imageset.spec.get("star_catalog") or {}
-    if catalog.get("kind") == "table" and catalog.get("path"):
-        paths.append(str(catalog["path"]))
-    ephemeris = imageset.spec.get("ephemeris") or {}
-    if ephemeris.get("path"):
-        paths.append(str(ephemeris["path"]))
-    blocks = [imageset.spec.get("scene") or {}] + [image.spec.get("scene") or {} for image in imageset.images]
-    for block in blocks:
-        fit = (block.get("attitude") or {}).get("fit") or {}
-        paths += [str(fit[key]) for key in ("centroids", "catalog") if key in fit]
-        stars = block.get("stars") or {}
-        if stars.get("catalog") and str(stars["catalog"]).lower() not in ("hipparcos", "gaia"):
-            paths.append(str(stars["catalog"]))
-        if (block.get("ephemeris") or {}).get("path"):
-            paths.append(str(block["ephemeris"]["path"]))
-    return sorted(set(paths))
