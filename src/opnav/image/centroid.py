@@ -186,9 +186,12 @@ def _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, no
     for s in range(k):
         _stamp_terms(float(col0), w, params[s], sigma, ex[s], dex[s], sex[s])
         _stamp_terms(float(row0), h, params[k + s], sigma, ey[s], dey[s], sey[s])
+    want_photon = photon.shape[0] == n_par
+    if k == 1 and not want_photon:
+        return _normal_equations_single(params, data, weight_mask, bg_var, gain, normal, gradient, ex[0], dex[0],
+                                        sex[0], ey[0], dey[0], sey[0])
     normal[:, :] = 0.0
     gradient[:] = 0.0
-    want_photon = photon.shape[0] == n_par
     if want_photon:
         photon[:, :] = 0.0
     chi2 = 0.0
@@ -234,6 +237,70 @@ def _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, no
             if want_photon:
                 photon[p, q] = photon[q, p]
     return chi2, used, signal
+
+
+@njit(cache=True, error_model="numpy")
+def _normal_equations_single(params, data, weight_mask, bg_var, gain, normal, gradient, ex, dex, sex, ey, dey, sey):
+    """:func:`_normal_equations` of one Gaussian (k = 1) without the photon sums, the stamp terms given: the
+    same arithmetic in the same order (so the same numbers to the last bit), its 15 sums of JᵀWJ and 5 of
+    JᵀW(d − m) held in scalars rather than arrays, about twice as fast (most fits are of one star)."""
+    h, w = data.shape
+    f, background = params[2], params[4]
+    n00 = n10 = n11 = n20 = n21 = n22 = n30 = n31 = n32 = n33 = n40 = n41 = n42 = n43 = n44 = 0.0
+    g0 = g1 = g2 = g3 = g4 = 0.0
+    chi2 = 0.0
+    used = 0.0
+    for i in range(h):
+        for j in range(w):
+            if not weight_mask[i, j]:
+                continue
+            exy = ex[j] * ey[i]
+            model = background + f * exy
+            j0 = f * ey[i] * dex[j]
+            j1 = f * dey[i] * ex[j]
+            j2 = exy
+            j3 = 0.0 + f * (sey[i] * ex[j] + ey[i] * sex[j])
+            variance = bg_var[i, j]
+            if gain > 0 and model > 0:
+                variance += model / gain
+            weight = 1.0 / variance
+            residual = data[i, j] - model
+            chi2 += weight * residual * residual
+            used += 1.0
+            w0, w1, w2, w3, w4 = weight * j0, weight * j1, weight * j2, weight * j3, weight * 1.0
+            g0 += w0 * residual
+            n00 += w0 * j0
+            g1 += w1 * residual
+            n10 += w1 * j0
+            n11 += w1 * j1
+            g2 += w2 * residual
+            n20 += w2 * j0
+            n21 += w2 * j1
+            n22 += w2 * j2
+            g3 += w3 * residual
+            n30 += w3 * j0
+            n31 += w3 * j1
+            n32 += w3 * j2
+            n33 += w3 * j3
+            g4 += w4 * residual
+            n40 += w4 * j0
+            n41 += w4 * j1
+            n42 += w4 * j2
+            n43 += w4 * j3
+            n44 += w4 * 1.0
+    normal[0, 0], normal[1, 1], normal[2, 2], normal[3, 3], normal[4, 4] = n00, n11, n22, n33, n44
+    normal[1, 0] = normal[0, 1] = n10
+    normal[2, 0] = normal[0, 2] = n20
+    normal[2, 1] = normal[1, 2] = n21
+    normal[3, 0] = normal[0, 3] = n30
+    normal[3, 1] = normal[1, 3] = n31
+    normal[3, 2] = normal[2, 3] = n32
+    normal[4, 0] = normal[0, 4] = n40
+    normal[4, 1] = normal[1, 4] = n41
+    normal[4, 2] = normal[2, 4] = n42
+    normal[4, 3] = normal[3, 4] = n43
+    gradient[0], gradient[1], gradient[2], gradient[3], gradient[4] = g0, g1, g2, g3, g4
+    return chi2, used, 0.0
 
 
 @njit(cache=True, error_model="numpy")
