@@ -187,9 +187,9 @@ def _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, no
         _stamp_terms(float(col0), w, params[s], sigma, ex[s], dex[s], sex[s])
         _stamp_terms(float(row0), h, params[k + s], sigma, ey[s], dey[s], sey[s])
     want_photon = photon.shape[0] == n_par
-    if k == 1 and not want_photon:
+    if k == 1:
         return _normal_equations_single(params, data, weight_mask, bg_var, gain, normal, gradient, ex[0], dex[0],
-                                        sex[0], ey[0], dey[0], sey[0])
+                                        sex[0], ey[0], dey[0], sey[0], photon, want_photon)
     normal[:, :] = 0.0
     gradient[:] = 0.0
     if want_photon:
@@ -240,16 +240,19 @@ def _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, no
 
 
 @njit(cache=True, error_model="numpy")
-def _normal_equations_single(params, data, weight_mask, bg_var, gain, normal, gradient, ex, dex, sex, ey, dey, sey):
-    """:func:`_normal_equations` of one Gaussian (k = 1) without the photon sums, the stamp terms given: the
-    same arithmetic in the same order (so the same numbers to the last bit), its 15 sums of JᵀWJ and 5 of
-    JᵀW(d − m) held in scalars rather than arrays, about twice as fast (most fits are of one star)."""
+def _normal_equations_single(params, data, weight_mask, bg_var, gain, normal, gradient, ex, dex, sex, ey, dey, sey,
+                             photon, want_photon):
+    """:func:`_normal_equations` of one Gaussian (k = 1), the stamp terms given: the same arithmetic in the
+    same order (so the same numbers to the last bit), its 15 sums of JᵀWJ, 5 of JᵀW(d − m) and 15 photon sums
+    (``want_photon``) held in scalars rather than arrays, about twice as fast (most fits are of one star)."""
     h, w = data.shape
     f, background = params[2], params[4]
     n00 = n10 = n11 = n20 = n21 = n22 = n30 = n31 = n32 = n33 = n40 = n41 = n42 = n43 = n44 = 0.0
+    p00 = p10 = p11 = p20 = p21 = p22 = p30 = p31 = p32 = p33 = p40 = p41 = p42 = p43 = p44 = 0.0
     g0 = g1 = g2 = g3 = g4 = 0.0
     chi2 = 0.0
     used = 0.0
+    signal = 0.0
     for i in range(h):
         for j in range(w):
             if not weight_mask[i, j]:
@@ -288,6 +291,24 @@ def _normal_equations_single(params, data, weight_mask, bg_var, gain, normal, gr
             n42 += w4 * j2
             n43 += w4 * j3
             n44 += w4 * 1.0
+            if want_photon and model > 0:
+                signal += weight * model
+                w2m = weight * weight * model
+                p00 += w2m * j0 * j0
+                p10 += w2m * j1 * j0
+                p11 += w2m * j1 * j1
+                p20 += w2m * j2 * j0
+                p21 += w2m * j2 * j1
+                p22 += w2m * j2 * j2
+                p30 += w2m * j3 * j0
+                p31 += w2m * j3 * j1
+                p32 += w2m * j3 * j2
+                p33 += w2m * j3 * j3
+                p40 += w2m * 1.0 * j0
+                p41 += w2m * 1.0 * j1
+                p42 += w2m * 1.0 * j2
+                p43 += w2m * 1.0 * j3
+                p44 += w2m * 1.0 * 1.0
     normal[0, 0], normal[1, 1], normal[2, 2], normal[3, 3], normal[4, 4] = n00, n11, n22, n33, n44
     normal[1, 0] = normal[0, 1] = n10
     normal[2, 0] = normal[0, 2] = n20
@@ -300,7 +321,19 @@ def _normal_equations_single(params, data, weight_mask, bg_var, gain, normal, gr
     normal[4, 2] = normal[2, 4] = n42
     normal[4, 3] = normal[3, 4] = n43
     gradient[0], gradient[1], gradient[2], gradient[3], gradient[4] = g0, g1, g2, g3, g4
-    return chi2, used, 0.0
+    if want_photon:
+        photon[0, 0], photon[1, 1], photon[2, 2], photon[3, 3], photon[4, 4] = p00, p11, p22, p33, p44
+        photon[1, 0] = photon[0, 1] = p10
+        photon[2, 0] = photon[0, 2] = p20
+        photon[2, 1] = photon[1, 2] = p21
+        photon[3, 0] = photon[0, 3] = p30
+        photon[3, 1] = photon[1, 3] = p31
+        photon[3, 2] = photon[2, 3] = p32
+        photon[4, 0] = photon[0, 4] = p40
+        photon[4, 1] = photon[1, 4] = p41
+        photon[4, 2] = photon[2, 4] = p42
+        photon[4, 3] = photon[3, 4] = p43
+    return chi2, used, signal
 
 
 @njit(cache=True, error_model="numpy")
