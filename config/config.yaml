@@ -10,7 +10,8 @@ imagesets:
   - lorri_file_example
   - aster_cruise_synth
 # Frames per job of the per-image stages and of rendering (docs/overview.md): a job pays the start-up
-# (~1.2 s for Snakemake, ~2-3 s for imports and the set's catalog, database and ephemeris) once per chunk.
+# (~0.15 s of CPU for Python and Snakemake's script preamble, ~3.5 s for opnav's imports and the set's catalog,
+# database and ephemeris: benchmarks/bench_stream.py) once per chunk.
 chunk_size: 50
 # The only hosts fetch rules may contact, over https (PDS Ring-Moon Systems Node, CDS VizieR, JPL Horizons).
 allowed_hosts:
