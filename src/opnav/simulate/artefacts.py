@@ -96,7 +96,9 @@ class CosmicRayOptions:
     """Tracks at chosen positions, besides the random ones."""
 
 
-def _number(value: Any, where: str, *, minimum: float | None = None) -> float:
+def finite_number(value: Any, where: str, *, minimum: float | None = None) -> float:
+    """``value`` as a finite float (a string such as ``"3.2e6"``, which PyYAML leaves unparsed, is read); an
+    InputError naming ``where`` otherwise, or when it is below ``minimum``."""
     if isinstance(value, str):
         try:
             value = float(value)
@@ -125,7 +127,7 @@ def _placed(items: Any, kind: type, required: tuple[str, ...], minima: Mapping[s
         missing = [key for key in required if key not in item]
         if missing:
             raise InputError(f"{here}: needs {missing}")
-        values = {key: None if value is None else _number(value, f"{here}.{key}", minimum=minima.get(key))
+        values = {key: None if value is None else finite_number(value, f"{here}.{key}", minimum=minima.get(key))
                   for key, value in item.items()}
         out.append(kind(**values))
     return tuple(out)

@@ -39,7 +39,7 @@ from scipy.special import erf
 
 from opnav.errors import InputError
 from opnav.simulate.artefacts import (CosmicRayOptions, HotPixelOptions, HotPixels, add_cosmic_rays, hot_pixel_map,
-                                      parse_placed)
+                                      finite_number, parse_placed)
 
 log = logging.getLogger(__name__)
 
@@ -64,18 +64,13 @@ def coerce_fields(cls: type, block: Mapping[str, Any], source: str) -> dict[str,
             if not isinstance(value, bool):
                 raise InputError(f"{source}.{f.name}: must be true or false, got {value!r}")
             continue
-        if isinstance(value, str):
-            try:
-                value = float(value)
-            except ValueError:
-                raise InputError(f"{source}.{f.name}: must be a number, got {value!r}") from None
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise InputError(f"{source}.{f.name}: must be a finite number, got {value!r}")
+        number = finite_number(value, f"{source}.{f.name}")
         if isinstance(f.default, int) and not isinstance(f.default, bool):
-            if value != int(value):
-                raise InputError(f"{source}.{f.name}: must be an integer, got {value!r}")
-            value = int(value)
-        out[f.name] = float(value) if isinstance(f.default, float) else value
+            if number != int(number):
+                raise InputError(f"{source}.{f.name}: must be an integer, got {number!r}")
+            out[f.name] = int(number)
+        else:
+            out[f.name] = number
     return out
 
 
