@@ -66,3 +66,41 @@ def test_sigma_is_honest_without_a_gain(sigma_psf, snr):
         normalized += list((tx[nearest] - x) / table["sigma_x_px"].to_numpy()[nearest])
         normalized += list((ty[nearest] - y) / table["sigma_y_px"].to_numpy()[nearest])
     assert abs(np.sqrt(np.mean(np.square(normalized))) - 1) <= 0.2
+
+
+@pytest.mark.parametrize("k", [1, 2])
+@pytest.mark.parametrize("gain", [0.0, 2.0])
+def test_normal_equations_match_a_numpy_reference(k, gain):
+    """The compiled sums (the one-Gaussian path for k = 1, the general loop otherwise) against JᵀWJ, JᵀW(d − m)
+    and Σ w² m J Jᵀ built from the same pixel terms with numpy."""
+    from opnav.image.centroid import _normal_equations
+
+    rng = np.random.default_rng(7 + k)
+    h, w, n_par = 11, 13, 3 * k + 2
+    params = np.concatenate([rng.uniform(4, 8, k), rng.uniform(4, 7, k), rng.uniform(500, 2000, k), [1.1, 10.0]])
+    data = rng.normal(20.0, 3.0, (h, w))
+    mask = rng.random((h, w)) > 0.1
+    bg_var = rng.uniform(4.0, 9.0, (h, w))
+    normal, gradient, jac = np.empty((n_par, n_par)), np.empty(n_par), np.empty(n_par)
+    ex, dex, sex = (np.empty((k, w)) for _ in range(3))
+    ey, dey, sey = (np.empty((k, h)) for _ in range(3))
+    photon = np.empty((n_par, n_par))
+    chi2, used, signal = _normal_equations(params, k, data, mask, bg_var, 3, 2, gain, normal, gradient, jac, ex,
+                                           dex, sex, ey, dey, sey, photon)
+    flux, background = params[2 * k:3 * k], params[3 * k + 1]
+    model = background + np.einsum("s,si,sj->ij", flux, ey, ex)
+    columns = ([flux[s] * np.outer(ey[s], dex[s]) for s in range(k)] + [flux[s] * np.outer(dey[s], ex[s])
+               for s in range(k)] + [np.outer(ey[s], ex[s]) for s in range(k)]
+               + [sum(flux[s] * (np.outer(sey[s], ex[s]) + np.outer(ey[s], sex[s])) for s in range(k)),
+                  np.ones((h, w))])
+    jacobian = np.stack([c[mask] for c in columns], axis=1)
+    variance = bg_var + (np.where(model > 0, model, 0.0) / gain if gain > 0 else 0.0)
+    weight, m, residual = 1.0 / variance[mask], model[mask], (data - model)[mask]
+    np.testing.assert_allclose(normal, jacobian.T @ (weight[:, None] * jacobian), rtol=1e-12)
+    np.testing.assert_allclose(gradient, jacobian.T @ (weight * residual), rtol=1e-10, atol=1e-12)
+    assert chi2 == pytest.approx(float(np.sum(weight * residual ** 2)), rel=1e-12)
+    assert used == mask.sum()
+    positive = m > 0
+    np.testing.assert_allclose(photon, jacobian[positive].T @ ((weight ** 2 * m)[positive][:, None]
+                                                               * jacobian[positive]), rtol=1e-12)
+    assert signal == pytest.approx(float(np.sum((weight * m)[positive])), rel=1e-12)
