@@ -330,15 +330,16 @@ def load_imageset(path: str | Path, root: str | Path | None = None,
     return ImageSet(spec["name"], path, spec, root)
 
 
-def load_imagesets(names: Iterable[str], directory: str | Path, config: str = "config/config.yaml"
-                   ) -> dict[str, ImageSet]:
-    """The image sets ``names`` from ``directory``/NAME.yaml, validated; InputError naming ``config`` for a
-    name without a file, or the set's file and field for a bad set (the workflow's start)."""
+def load_imagesets(names: Iterable[str], directory: str | Path, config: str = "config/config.yaml",
+                   cache_dir: str | Path | None = None) -> dict[str, ImageSet]:
+    """The image sets ``names`` from ``directory``/NAME.yaml, validated (checked once per file content with
+    ``cache_dir``: :func:`load_imageset`); InputError naming ``config`` for a name without a file, or the set's
+    file and field for a bad set (the workflow's start)."""
     directory = Path(directory)
     sets = {}
     for name in names:
         path = directory / f"{name}.yaml"
         if not path.exists():
             raise InputError(f"{config}: field imagesets: no image set file {path}")
-        sets[name] = load_imageset(path)
+        sets[name] = load_imageset(path, cache_dir=cache_dir)
     return sets

@@ -6,7 +6,7 @@ from pathlib import Path
 from snakemake.logging import logger
 
 from opnav.errors import InputError
-from opnav.imageset import WORKFLOW_CACHE_DIR, load_imageset
+from opnav.imageset import WORKFLOW_CACHE_DIR, load_imagesets
 from opnav.tables import remove_corrupt_tables
 
 config["offline"] = str(config["offline"]).strip().lower() != "false"  # `--config offline=false` is a string
@@ -16,18 +16,8 @@ if workflow.is_main_process:  # truncated/corrupt tables are removed (a WARNING 
     remove_corrupt_tables("results")
 
 
-def _load_imagesets():
-    sets = {}
-    for name in config["imagesets"]:
-        path = IMAGESET_DIR / f"{name}.yaml"
-        if not path.exists():
-            raise InputError(f"config/config.yaml: field imagesets: no image set file {path}")
-        sets[name] = load_imageset(path, cache_dir=WORKFLOW_CACHE_DIR)  # checked once per content of the file
-    return sets
-
-
-try:
-    IMAGESETS = _load_imagesets()
+try:  # each set checked once per content of its file (WORKFLOW_CACHE_DIR)
+    IMAGESETS = load_imagesets(config["imagesets"], IMAGESET_DIR, cache_dir=WORKFLOW_CACHE_DIR)
 except InputError as error:  # one line naming the file and the field, exit status 2 (docs/cli.md)
     logger.error(f"opnav: error: {error}")
     sys.exit(2)
