@@ -234,14 +234,6 @@ class PatternDatabase:
         lo, hi = self.fov_range_deg
         return lo * (1 - 1e-9) <= narrow_fov_deg <= hi * (1 + 1e-9)
 
-    def check_fov(self, narrow_fov_deg: float, source: str = "camera") -> None:
-        """Raise :class:`DatabaseMismatchError` unless ``narrow_fov_deg`` is within the database's range."""
-        if not self.serves(narrow_fov_deg):
-            lo, hi = self.fov_range_deg
-            raise DatabaseMismatchError(
-                f"{source}: the pattern database was built for fields of view {lo:g}–{hi:g}° "
-                f"(narrow side), the camera has {narrow_fov_deg:.4g}°; build one for this camera")
-
     def check_catalog(self, catalog: StarCatalog) -> None:
         """Raise :class:`DatabaseMismatchError` unless the database was built from ``catalog``."""
         if catalog_key(catalog) != self.catalog_key:
