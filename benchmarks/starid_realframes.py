@@ -52,7 +52,10 @@ class Outcome:
     solve_s: float = float("nan")
     n_stars: int = 0
     fov_central_deg: float = float("nan")
-    """opnav: the fitted pinhole's field of view at the principal point (``fov_deg`` is edge to edge)."""
+    """opnav: the fitted pinhole's field of view at the principal point (``fov_deg`` is the attitude table's
+    ``fov_x_deg``: the distortion-free camera closest to the fitted one at the matched stars)."""
+    fov_edge_deg: float = float("nan")
+    """opnav: the fitted camera's field of view edge to edge (``fov_x_edge_deg``)."""
 
 
 @dataclass
@@ -127,7 +130,7 @@ def opnav_solve(frame: Frame, detections, case: str, api: str = "centroids", **e
     elapsed = time.process_time() - start
     status, error = judge(row, attitude.ra_deg, attitude.dec_deg)
     return Outcome(status, error, attitude.camera.fov_x_deg, float("nan"), elapsed, attitude.n_stars,
-                   attitude.camera.camera.fov_x_deg)
+                   attitude.camera.camera.fov_x_deg, attitude.camera.fov_x_edge_deg)
 
 
 # --------------------------------------------------------------- tetra3rs
@@ -401,22 +404,23 @@ def _peer_fovs(row: pd.Series) -> list[float]:
 
 
 def _fov_report(frames) -> None:
-    """The solved field of view under the definitions in use: opnav's edge to edge (distortion fitted), its
-    central (pinhole at the principal point) and a distortion-free fit over the field (what tetra3rs reports), the
-    peers' own values (reference.csv notes) and tetra3rs on opnav's centroid list; frames beyond 0.5 % listed."""
+    """The solved field of view under the definitions in use: opnav's reported one (the distortion-free camera
+    closest to the fitted one at the matched stars), edge to edge (distortion fitted), central (pinhole at the
+    principal point) and a distortion-free refit (``fit_distortion="none"``), the peers' own values
+    (reference.csv notes) and tetra3rs on opnav's centroid list; frames beyond 0.5 % listed."""
     def pct(value, row):
         return 100.0 * (value / row["fov_x_deg"] - 1.0)
     solved = [f for f in frames if f.outcomes[("opnav", "exact")].status == "solved"]
-    within = {"edge": 0, "pinhole": 0, "either": 0}
+    within = {"reported": 0, "edge": 0, "pinhole": 0}
     for f in solved:
-        edge = abs(pct(f.outcomes[("opnav", "exact")].fov_deg, f.row)) <= 0.5
+        exact = f.outcomes[("opnav", "exact")]
         pin = f.outcomes.get(("opnav", "pinhole"), Outcome())
-        flat = pin.status == "solved" and abs(pct(pin.fov_deg, f.row)) <= 0.5
-        within["edge"] += edge
-        within["pinhole"] += flat
-        within["either"] += edge or flat
-    print(f"  solved FOV within 0.5 % of the reference: edge to edge (k1 fitted) {within['edge']}/{len(solved)}, "
-          f"distortion-free fit {within['pinhole']}/{len(solved)}, either {within['either']}/{len(solved)}")
+        within["reported"] += abs(pct(exact.fov_deg, f.row)) <= 0.5
+        within["edge"] += abs(pct(exact.fov_edge_deg, f.row)) <= 0.5
+        within["pinhole"] += pin.status == "solved" and abs(pct(pin.fov_deg, f.row)) <= 0.5
+    print(f"  solved FOV within 0.5 % of the reference: reported (fov_x_deg) {within['reported']}/{len(solved)}; "
+          f"edge to edge (fov_x_edge_deg) {within['edge']}/{len(solved)}, distortion-free refit "
+          f"{within['pinhole']}/{len(solved)}")
     for f in solved:
         exact = f.outcomes[("opnav", "exact")]
         if abs(pct(exact.fov_deg, f.row)) <= 0.5:
@@ -425,8 +429,8 @@ def _fov_report(frames) -> None:
         peers = _peer_fovs(f.row)
         listed = f.outcomes.get(("tetra3rs", "list"), Outcome())
         cedar_list = f.outcomes.get(("cedar-solve", "list"), Outcome())
-        print(f"    {f.name[-40:]}: reference {f.row['fov_x_deg']:.4f}°; opnav edge "
-              f"{pct(exact.fov_deg, f.row):+.2f} %, "
+        print(f"    {f.name[-40:]}: reference {f.row['fov_x_deg']:.4f}°; opnav reported "
+              f"{pct(exact.fov_deg, f.row):+.2f} %, edge {pct(exact.fov_edge_deg, f.row):+.2f} %, "
               f"central {pct(exact.fov_central_deg, f.row):+.2f} %, distortion-free fit "
               f"{pct(pin.fov_deg, f.row):+.2f} %; peers' own: "
               + ", ".join(f"{pct(v, f.row):+.2f} %" for v in peers)

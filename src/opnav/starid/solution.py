@@ -16,8 +16,8 @@ from opnav.tables import conform
 
 ATTITUDE_EXTRA_COLUMNS = (
     "roll_sigma_arcsec", "chance_probability", "cov_uu_arcsec2", "cov_uv_arcsec2", "cov_uw_arcsec2", "cov_vv_arcsec2",
-    "cov_vw_arcsec2", "cov_ww_arcsec2", "fov_x_deg", "fov_x_sigma_deg", "fov_y_deg", "focal_px", "focal_sigma_px",
-    "k1", "k1_sigma", "k2", "k2_sigma", "center_x_px", "center_x_sigma_px", "center_y_px", "center_y_sigma_px",
+    "cov_vw_arcsec2", "cov_ww_arcsec2", "fov_x_deg", "fov_x_sigma_deg", "fov_y_deg", "fov_x_edge_deg", "focal_px",
+    "focal_sigma_px", "k1", "k1_sigma", "k2", "k2_sigma", "center_x_px", "center_x_sigma_px", "center_y_px", "center_y_sigma_px",
     "system_sigma_px", "residual_rms_px", "centroid_rms_sigma_px", "reason")
 """Columns of the attitude table after the schema's (docs/tables.md)."""
 
@@ -70,8 +70,8 @@ def _camera_columns(camera: CameraSolution | None) -> dict[str, float]:
     if camera is None:
         return {k: nan for k in ATTITUDE_EXTRA_COLUMNS[8:-1]}
     return {"fov_x_deg": camera.fov_x_deg, "fov_x_sigma_deg": camera.fov_x_sigma_deg, "fov_y_deg": camera.fov_y_deg,
-            "focal_px": camera.focal_x_px, "focal_sigma_px": camera.focal_sigma_px, "k1": camera.k1,
-            "k1_sigma": camera.k1_sigma, "k2": camera.k2, "k2_sigma": camera.k2_sigma,
+            "fov_x_edge_deg": camera.fov_x_edge_deg, "focal_px": camera.focal_x_px,
+            "focal_sigma_px": camera.focal_sigma_px, "k1": camera.k1, "k1_sigma": camera.k1_sigma, "k2": camera.k2, "k2_sigma": camera.k2_sigma,
             "center_x_px": camera.center_x_px, "center_x_sigma_px": camera.center_x_sigma_px,
             "center_y_px": camera.center_y_px, "center_y_sigma_px": camera.center_y_sigma_px,
             "system_sigma_px": camera.system_sigma_px, "residual_rms_px": camera.residual_rms_px,

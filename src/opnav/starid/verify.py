@@ -35,8 +35,12 @@ pinhole's, at the principal point, or the angle spanned edge to edge, which
 differs by the distortion (a barrel lens sees more than its central plate scale
 says; a distortion-free solve over the field gives a value in between): a
 solution is kept when the span between its central and its edge-to-edge field of
-view meets the stated window (±0.5 %). The attitude table reports the edge-to-edge
-value (``fov_x_deg``) and the focal length (``focal_px``).
+view meets the stated window (±0.5 %). The attitude table reports as ``fov_x_deg``
+the field of view of the distortion-free camera that best reproduces the fitted
+one at the matched stars (:func:`pinhole_equivalent_fov`: what a plate solver
+without a distortion model — tetra3, cedar-solve, astrometry.net's TAN scale —
+calls the field of view), the edge-to-edge value as ``fov_x_edge_deg``, and the
+fitted focal length and distortion (``focal_px``, ``k1``, ``k2``).
 """
 
 from __future__ import annotations
@@ -104,11 +108,14 @@ class CameraSolution:
     camera: PinholeCamera
     """The fitted camera (nominal camera with the fitted focal lengths, k₁, k₂ and principal point)."""
     fov_x_deg: float
-    """Full horizontal field of view, edge to edge through the principal point's row, distortion included,
-    degrees (what a distortion-free fit over the field calls the field of view)."""
+    """Horizontal field of view of the distortion-free camera closest to the fitted one at the matched stars,
+    degrees (:func:`pinhole_equivalent_fov`; equal to the pinhole's 2·atan(W/2f) without distortion)."""
     fov_x_sigma_deg: float
     fov_y_deg: float
-    """Full vertical field of view, edge to edge through the principal point's column, degrees."""
+    """Vertical field of view of that distortion-free camera, degrees."""
+    fov_x_edge_deg: float
+    """Full horizontal field of view edge to edge through the principal point's row, distortion included,
+    degrees (:func:`edge_fov`)."""
     focal_x_px: float
     """Fitted focal length, pixel widths."""
     focal_sigma_px: float
@@ -336,16 +343,57 @@ def _rms(values: NDArray[np.float64]) -> float:
     return math.sqrt(float(np.dot(values, values)) / len(values)) if len(values) else math.nan
 
 
+def pinhole_equivalent_fov(camera: PinholeCamera, rc2: float, directions_uvw: NDArray[np.float64],
+                           weights: NDArray[np.float64]) -> tuple[float, float, NDArray[np.float64]]:
+    """Fields of view (horizontal, vertical; degrees) of the distortion-free camera that best reproduces the radially
+    distorted ``camera`` at the stars ``directions_uvw`` ((n, 3) camera-frame unit vectors, u the boresight through
+    the principal point), and the gradient of the horizontal one in θ (opnav.starid.camera_fit: ln g, a₁, a₂, δc).
+
+    A star at normalized radius r (the tangent-plane distance from the principal point) is imaged at
+    r·(1 + k₁r² + k₂r⁴ + k₃r⁶) focal lengths; the pinhole of the same principal point and rotation that minimizes
+    the ``weights``-weighted squared pixel differences has the focal length f·ρ, ρ = Σ w r² (1 + k₁r² + k₂r⁴ +
+    k₃r⁶) / Σ w r², and its field of view is atan((W − c)/fρ) + atan(c/fρ). This is the field of view a plate
+    solver without a distortion model fits to the same stars (tetra3's, cedar-solve's, astrometry.net's TAN
+    scale); it depends on where the stars lie when the lens distorts, and equals the pinhole's without
+    distortion. Tangential terms are neglected (the refit holds them). The gradient neglects the radii's own
+    (second-order) dependence on θ.
+    """
+    d = camera.distortion
+    r2 = (directions_uvw[:, 1] ** 2 + directions_uvw[:, 2] ** 2) / directions_uvw[:, 0] ** 2
+    w = weights * r2
+    total = float(w.sum())
+    if not total > 0:
+        raise DistortionInversionError("no matched star off the principal point to scale the field of view")
+    rho = 1.0 + float(w @ (r2 * (d.k1 + r2 * (d.k2 + r2 * d.k3)))) / total
+    if not rho > 0:
+        raise DistortionInversionError("the radial distortion folds over at the matched stars")
+
+    def span(size: float, centre: float, focal: float) -> tuple[float, float, float]:
+        a, b = (size - centre) / focal, centre / focal
+        return (math.degrees(math.atan(a) + math.atan(b)), -math.degrees(a / (1 + a * a) + b / (1 + b * b)),
+                math.degrees(-1.0 / (1 + a * a) + 1.0 / (1 + b * b)) / focal)
+
+    fov_x, per_log_focal, per_centre = span(camera.width_px, camera.center_x_px, camera.focal_x_px * rho)
+    fov_y = span(camera.height_px, camera.center_y_px, camera.focal_y_px * rho)[0]
+    gradient = np.zeros(N_PARAMS)
+    gradient[P_SCALE] = per_log_focal
+    gradient[P_A1] = per_log_focal * float(w @ r2) / (rc2 * total * rho)
+    gradient[P_A2] = per_log_focal * float(w @ (r2 * r2)) / (rc2 * rc2 * total * rho)
+    gradient[P_CX] = per_centre
+    return fov_x, fov_y, gradient
+
+
 def _camera_solution(camera: PinholeCamera, theta, covariance, system_variance, residuals,
-                     centroid_sigma: NDArray) -> CameraSolution:
+                     centroid_sigma: NDArray, directions_uvw: NDArray) -> CameraSolution:
     fitted = solved_camera(camera, theta)
     rc2 = corner_radius2(camera)
     sd = np.sqrt(np.maximum(covariance.diagonal(), 0.0)).tolist()
-    fov_x, gradient = edge_fov(fitted, rc2, 0)
-    fov_y, _ = edge_fov(fitted, rc2, 1)
+    fov_edge, _ = edge_fov(fitted, rc2, 0)
+    weights = 1.0 / (np.asarray(centroid_sigma, float) ** 2 + system_variance)  # the refit's weights per star
+    fov_x, fov_y, gradient = pinhole_equivalent_fov(fitted, rc2, directions_uvw, weights)
     fov_sigma = math.sqrt(max(float(gradient @ covariance @ gradient), 0.0))
     return CameraSolution(
-        fitted, fov_x, fov_sigma, fov_y, fitted.focal_x_px, fitted.focal_x_px * sd[P_SCALE],
+        fitted, fov_x, fov_sigma, fov_y, fov_edge, fitted.focal_x_px, fitted.focal_x_px * sd[P_SCALE],
         fitted.distortion.k1, sd[P_A1] / rc2, fitted.distortion.k2, sd[P_A2] / rc2**2,
         float(fitted.center_x_px), sd[P_CX], float(fitted.center_y_px), sd[P_CY], math.sqrt(system_variance),
         _rms(residuals.ravel()), _rms(centroid_sigma), covariance)
@@ -406,15 +454,15 @@ def verify_candidate(matrix: NDArray, scale: float, anchor_det: NDArray[np.int64
         return None
     try:
         solution = _camera_solution(camera, theta, covariance, system_variance, residuals,
-                                    detections.sigma_px[det_pos])
+                                    detections.sigma_px[det_pos], directions @ fitted.T)
     except DistortionInversionError:  # a fitted distortion that folds over inside the image: not a camera
         return None
     lo, hi = prior.fov_window_deg
     central = solution.camera.fov_x_deg  # the pinhole's; a stated field of view may mean either (module docstring)
-    if (min(central, solution.fov_x_deg) > hi * (1 + FOV_SLACK)
-            or max(central, solution.fov_x_deg) < lo / (1 + FOV_SLACK)):
-        log.debug("candidate rejected: field of view %.4g° (%.4g° at the centre) outside %.4g–%.4g°",
-                  solution.fov_x_deg, central, lo, hi)
+    if (min(central, solution.fov_x_edge_deg) > hi * (1 + FOV_SLACK)
+            or max(central, solution.fov_x_edge_deg) < lo / (1 + FOV_SLACK)):
+        log.debug("candidate rejected: field of view %.4g° edge to edge (%.4g° at the centre) outside %.4g–%.4g°",
+                  solution.fov_x_edge_deg, central, lo, hi)
         return None
     fit = AttitudeFit(fitted, np.array(covariance[:3, :3]), residual_rad[:n] * RAD_TO_ARCSEC, np.ones(n, bool), method,
                       math.nan if options.outlier_k_sigma is None else float(options.outlier_k_sigma), 1.0)
