@@ -85,8 +85,8 @@ def test_normal_equations_match_a_numpy_reference(k, gain):
     ex, dex, sex = (np.empty((k, w)) for _ in range(3))
     ey, dey, sey = (np.empty((k, h)) for _ in range(3))
     photon = np.empty((n_par, n_par))
-    chi2, used, signal = _normal_equations(params, k, data, mask, bg_var, 3, 2, gain, normal, gradient, jac, ex,
-                                           dex, sex, ey, dey, sey, photon)
+    chi2, used, signal = _normal_equations(params, k, data, mask, bg_var, 1.0 / bg_var, 3, 2, gain, normal, gradient,
+                                           jac, ex, dex, sex, ey, dey, sey, photon)
     flux, background = params[2 * k:3 * k], params[3 * k + 1]
     model = background + np.einsum("s,si,sj->ij", flux, ey, ex)
     columns = ([flux[s] * np.outer(ey[s], dex[s]) for s in range(k)] + [flux[s] * np.outer(dey[s], ex[s])

@@ -120,18 +120,17 @@ def _gain(gain_e_per_dn: float | None) -> float:
 @njit(cache=True)
 def _stamp_terms(edge0, n_pix, centre, sigma, value, d_centre, d_sigma):
     """Per-pixel integral E of a unit Gaussian over pixels [edge0 + i, edge0 + i + 1] and its derivatives."""
-    t = (edge0 - centre) / sigma
-    cdf_prev = 0.5 * math.erf(t * _INV_SQRT2)
-    pdf_prev = math.exp(-0.5 * t * t) * _INV_SQRT_2PI
+    t_prev = (edge0 - centre) / sigma
+    cdf_prev = 0.5 * math.erf(t_prev * _INV_SQRT2)
+    pdf_prev = math.exp(-0.5 * t_prev * t_prev) * _INV_SQRT_2PI
     for i in range(n_pix):
-        t = (edge0 + i + 1 - centre) / sigma
+        t = (edge0 + i + 1 - centre) / sigma  # edge0 is a whole number: the next edge's t_prev is this t exactly
         cdf = 0.5 * math.erf(t * _INV_SQRT2)
         pdf = math.exp(-0.5 * t * t) * _INV_SQRT_2PI
         value[i] = cdf - cdf_prev
         d_centre[i] = -(pdf - pdf_prev) / sigma
-        tprev = (edge0 + i - centre) / sigma
-        d_sigma[i] = -(t * pdf - tprev * pdf_prev) / sigma
-        cdf_prev, pdf_prev = cdf, pdf
+        d_sigma[i] = -(t * pdf - t_prev * pdf_prev) / sigma
+        t_prev, cdf_prev, pdf_prev = t, cdf, pdf
 
 
 @njit(cache=True)
@@ -173,9 +172,12 @@ def _cholesky_solve(low, b):
 
 
 @njit(cache=True, error_model="numpy")
-def _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, normal, gradient, jac, ex, dex, sex,
-                      ey, dey, sey, photon):
+def _normal_equations(params, k, data, weight_mask, bg_var, inv_var, row0, col0, gain, normal, gradient, jac, ex, dex,
+                      sex, ey, dey, sey, photon):
     """Fill ``normal`` = JᵀWJ and ``gradient`` = JᵀW(d − m) at ``params``; returns (χ², Σ weight mask, Σ w·m).
+
+    ``bg_var``: background variance per pixel, DN²; ``inv_var`` its inverse (the weight without photon noise,
+    computed once per fit: the same division, so the same weights, as 1/variance at every iteration).
 
     With ``photon`` of shape (n_par, n_par) (the final pass of a fit without a gain) it also accumulates
     Σ w² m J Jᵀ, m the model where positive: the information a photon-noise variance ∝ m adds to the sandwich
@@ -188,8 +190,8 @@ def _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, no
         _stamp_terms(float(row0), h, params[k + s], sigma, ey[s], dey[s], sey[s])
     want_photon = photon.shape[0] == n_par
     if k == 1:
-        return _normal_equations_single(params, data, weight_mask, bg_var, gain, normal, gradient, ex[0], dex[0],
-                                        sex[0], ey[0], dey[0], sey[0], photon, want_photon)
+        return _normal_equations_single(params, data, weight_mask, bg_var, inv_var, gain, normal, gradient, ex[0],
+                                        dex[0], sex[0], ey[0], dey[0], sey[0], photon, want_photon)
     normal[:, :] = 0.0
     gradient[:] = 0.0
     if want_photon:
@@ -213,10 +215,9 @@ def _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, no
                 d_sigma += f * (sey[s, i] * ex[s, j] + ey[s, i] * sex[s, j])
             jac[3 * k] = d_sigma
             jac[3 * k + 1] = 1.0
-            variance = bg_var[i, j]
+            weight = inv_var[i, j]
             if gain > 0 and model > 0:
-                variance += model / gain
-            weight = 1.0 / variance
+                weight = 1.0 / (bg_var[i, j] + model / gain)
             residual = data[i, j] - model
             chi2 += weight * residual * residual
             used += 1.0
@@ -240,8 +241,8 @@ def _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, no
 
 
 @njit(cache=True, error_model="numpy")
-def _normal_equations_single(params, data, weight_mask, bg_var, gain, normal, gradient, ex, dex, sex, ey, dey, sey,
-                             photon, want_photon):
+def _normal_equations_single(params, data, weight_mask, bg_var, inv_var, gain, normal, gradient, ex, dex, sex, ey, dey,
+                             sey, photon, want_photon):
     """:func:`_normal_equations` of one Gaussian (k = 1), the stamp terms given: the same arithmetic in the
     same order (so the same numbers to the last bit), its 15 sums of JᵀWJ, 5 of JᵀW(d − m) and 15 photon sums
     (``want_photon``) held in scalars rather than arrays, about twice as fast (most fits are of one star)."""
@@ -263,10 +264,9 @@ def _normal_equations_single(params, data, weight_mask, bg_var, gain, normal, gr
             j1 = f * dey[i] * ex[j]
             j2 = exy
             j3 = 0.0 + f * (sey[i] * ex[j] + ey[i] * sex[j])
-            variance = bg_var[i, j]
+            weight = inv_var[i, j]
             if gain > 0 and model > 0:
-                variance += model / gain
-            weight = 1.0 / variance
+                weight = 1.0 / (bg_var[i, j] + model / gain)
             residual = data[i, j] - model
             chi2 += weight * residual * residual
             used += 1.0
@@ -383,11 +383,12 @@ def fit_one(data, weight_mask, bg_var, row0, col0, x0, y0, flux0, sigma0, gain, 
     ey, dey, sey = np.empty((k, h)), np.empty((k, h)), np.empty((k, h))
     damped = np.empty((n_par, n_par))
     no_photon = np.empty((0, 0))
+    inv_var = 1.0 / bg_var
     iterations = 0
     for _ in range(max_iterations):
         iterations += 1
-        _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, normal, gradient, jac, ex, dex,
-                          sex, ey, dey, sey, no_photon)
+        _normal_equations(params, k, data, weight_mask, bg_var, inv_var, row0, col0, gain, normal, gradient, jac, ex,
+                          dex, sex, ey, dey, sey, no_photon)
         damped[:, :] = normal
         for p in range(n_par):
             damped[p, p] = normal[p, p] * (1.0 + 1e-3) if normal[p, p] > 0 else 1.0
@@ -412,8 +413,8 @@ def fit_one(data, weight_mask, bg_var, row0, col0, x0, y0, flux0, sigma0, gain, 
         if largest_move <= CONVERGED_STEP and largest_relative <= CONVERGED_STEP:
             break
     photon = np.empty((n_par, n_par)) if gain <= 0 else no_photon
-    chi2, used, signal = _normal_equations(params, k, data, weight_mask, bg_var, row0, col0, gain, normal, gradient,
-                                           jac, ex, dex, sex, ey, dey, sey, photon)
+    chi2, used, signal = _normal_equations(params, k, data, weight_mask, bg_var, inv_var, row0, col0, gain, normal,
+                                           gradient, jac, ex, dex, sex, ey, dey, sey, photon)
     dof = max(used - n_par, 1.0)
     chi2_red = chi2 / dof
     for p in range(n_par):

@@ -126,7 +126,7 @@ def detect(pixels: np.ndarray, mask: np.ndarray | None = None, options: Detectio
     table = pd.DataFrame({"det_id": np.arange(rows.size, dtype=np.int64),
                           **{name: values[rows] for name, values in columns_out.items()}})
     log.info("detect: %d objects (%d saturated, %d extended), background %.4g DN, noise %.4g DN",
-             len(table), table["saturated"].sum(), table["extended"].sum(), background.global_level,
+             rows.size, np.count_nonzero(is_saturated[rows]), np.count_nonzero(extended[rows]), background.global_level,
              background.global_rms)
     return table
 
