@@ -1,8 +1,8 @@
 """Real frames, side by side (``bench_starid.py --realframes DIR``): opnav, tetra3rs and cedar-solve on a folder of
 real night-sky frames with a ``reference.csv`` (image, width, height, ra_deg, dec_deg, fov_x_deg, peers_agree_arcsec).
 
-Per frame, interleaved: opnav (opnav.image.detect with ``DetectionOptions.star_id()``, as ``opnav starid`` detects
-a frame, then opnav.starid.identify_centroids on the detections' arrays with library defaults, and beside it
+Per frame, interleaved: opnav (opnav.image.detect with ``DetectionOptions.star_id()`` and the file's saturation level,
+as ``opnav starid`` detects a frame, then opnav.starid.identify_centroids on the detections' arrays with library defaults, and beside it
 identify_stars on the table) and tetra3rs (its ``extract_centroids``, one thread, then ``solve_from_centroids``),
 each with its own extractor; then tetra3rs and opnav on opnav's centroid list. cedar-solve runs in its own
 virtual environment (benchmarks/.venv-cedar) on the same images with its own ``get_centroids_from_image``, and on
@@ -64,6 +64,8 @@ class Frame:
     path: Path
     row: pd.Series
     pixels: np.ndarray = field(repr=False)
+    saturation_dn: float | None = None
+    """The file's saturation level (its integer top code; opnav.image.read_image)."""
     outcomes: dict = field(default_factory=dict)
 
 
@@ -94,11 +96,13 @@ OPNAV_CASES = {"exact": (1.0, {}), "+5%": (1.05, {"fov_tolerance_frac": 0.05}),
                "-5%": (0.95, {"fov_tolerance_frac": 0.05}), "no FOV": (None, {"fov_search_deg": (3.0, 30.0)})}
 
 
-def opnav_detect(pixels):
-    """opnav's detection for star ID (``DetectionOptions.star_id()``, as ``opnav starid`` runs it on a frame)."""
+def opnav_detect(pixels, saturation_dn: float | None = None):
+    """opnav's detection for star ID as ``opnav starid`` runs it on a frame: ``DetectionOptions.star_id()`` with the
+    saturation level the file gives (the top code of an integer raster; opnav.image.run.detect_image)."""
     from opnav.image import DetectionOptions, detect
+    options = DetectionOptions.star_id(saturation_dn=saturation_dn)
     start = time.process_time()
-    detections = detect(pixels, options=DetectionOptions.star_id())
+    detections = detect(pixels, options=options)
     return detections, time.process_time() - start
 
 
@@ -263,8 +267,9 @@ def run(folder: Path, repeat: int, use_tetra3rs: bool, use_cedar: bool, cedar_py
     from opnav.starid.cache import list_databases
 
     reference = pd.read_csv(folder / "reference.csv")
-    frames = [Frame(row["image"], folder / row["image"], row, read_image(folder / row["image"]).pixels)
-              for _, row in reference.iterrows()]
+    images = [read_image(folder / name) for name in reference["image"]]
+    frames = [Frame(row["image"], folder / row["image"], row, image.pixels, image.metadata.saturation_dn)
+              for (_, row), image in zip(reference.iterrows(), images)]
     print(f"\n=== real frames: {len(frames)} in {folder} (horizontal fields "
           f"{reference['fov_x_deg'].min():.1f}–{reference['fov_x_deg'].max():.1f}°)")
     # opnav's databases: one per standard range over all the frames' cameras and cases
@@ -293,7 +298,7 @@ def run(folder: Path, repeat: int, use_tetra3rs: bool, use_cedar: bool, cedar_py
     for f in frames:
         det_times, solve_times, table_times, tetra_totals = [], [], [], []
         for _ in range(repeat):  # interleaved: opnav, then tetra3rs, on the same frame
-            detections, t_det = opnav_detect(f.pixels)
+            detections, t_det = opnav_detect(f.pixels, f.saturation_dn)
             outcome = opnav_solve(f, detections, "exact")
             table = opnav_solve(f, detections, "exact", api="table")
             if table.status != outcome.status:

@@ -32,14 +32,15 @@ def db_dir(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def frames():
-    from opnav.image import DetectionOptions, detect, read_image
+    from opnav.image import DetectionOptions, read_image
+    from opnav.image.run import detect_image
 
     repo_root = Path(__file__).resolve().parent.parent
     reference = pd.read_csv(repo_root / FRAMES / "reference.csv")
     out = {}
     for _, row in reference.iterrows():
         image = read_image(repo_root / FRAMES / row["file"])
-        out[row["file"]] = (row, detect(image.pixels, image.mask, DetectionOptions.star_id()))  # as opnav starid
+        out[row["file"]] = (row, detect_image(image, DetectionOptions.star_id()).table)  # as opnav starid does
     return out
 
 
@@ -60,7 +61,8 @@ def _error_arcsec(attitude, row):
 
 
 @pytest.mark.parametrize("name", ["creusot_16mm_north_centered.png", "creusot_8mm_north.png",
-                                  "granasat_cisne_02sec.jpg", "openstartracker_feb16_9.png"])
+                                  "granasat_cisne_02sec.jpg", "granasat_pleyades_8sec.jpg",
+                                  "openstartracker_feb16_9.png"])
 @pytest.mark.parametrize("case", ["exact", "5% off", "unknown"])
 def test_real_frame_solves_like_the_peers(frames, hipparcos, db_dir, name, case):
     row, detections = frames[name]
@@ -74,5 +76,8 @@ def test_real_frame_solves_like_the_peers(frames, hipparcos, db_dir, name, case)
     assert _error_arcsec(attitude, row) < max(2.0 * row["peers_agree_arcsec"], pixel)
     assert attitude.n_stars >= 8 and attitude.chance_probability < 1e-5
     solved = attitude.camera
-    assert abs(solved.fov_x_deg / row["fov_x_deg"] - 1.0) < 0.012  # the peers' own fields of view differ by up to 1 %
+    # the peers' own fields of view differ by up to 1 %; opnav's is the distortion-free camera closest to its fit
+    assert abs(solved.fov_x_deg / row["fov_x_deg"] - 1.0) < 0.007
+    assert min(solved.camera.fov_x_deg, solved.fov_x_edge_deg) <= solved.fov_x_deg + 1e-9
+    assert solved.fov_x_deg <= max(solved.camera.fov_x_deg, solved.fov_x_edge_deg) + 1e-9
     assert solved.residual_rms_px < 3.0

@@ -162,11 +162,20 @@ class DetectionOptions:
         The ``STAR_ID_MAX_OBJECTS`` brightest objects that can be stars (hot pixels and cosmic
         rays never count; objects below ``min_snr`` neither), ranked by their summed signal before
         any fit, so the Gaussian fit runs on those only; ``extended`` only above
-        ``STAR_ID_EXTENDED_SIGMA_PX``; every other field at its default. Keyword ``changes``
-        replace fields (e.g. ``saturation_dn``).
+        ``STAR_ID_EXTENDED_SIGMA_PX``; saturated stars fitted over all their pixels
+        (``saturation_aware`` off: a clipped core is symmetric about the star, so its centre is
+        unbiased, while the wings alone of an 8-bit camera's star are few, gamma-encoded pixels);
+        every other field at its default. Keyword ``changes`` replace fields (e.g. ``saturation_dn``).
+
+        Measured on the 28 real frames of ../shared/realframes with the files' top code as
+        ``saturation_dn`` (as ``opnav starid`` detects a frame): the catalog residual RMS after the
+        camera refit matches the fits without any saturation level on every frame (e.g. 0.80 vs
+        0.78 px on granasat pleyades_8sec, 73 of its 100 objects saturated), where wing-only fits gave
+        1.01–1.15 px there (bleed trail along columns, or none) and, with the default trail along rows,
+        left that frame unsolved (tests/test_starid_realframes.py).
         """
         return cls(**{"max_objects": STAR_ID_MAX_OBJECTS, "extended_sigma_px": STAR_ID_EXTENDED_SIGMA_PX,
-                      **changes})
+                      "saturation_aware": False, **changes})
 
     @classmethod
     def from_mapping(cls, mapping: Mapping[str, Any] | None, source: str = "detection options") -> DetectionOptions:
