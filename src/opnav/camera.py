@@ -290,6 +290,16 @@ class PinholeCamera:
         xd, yd = self.distortion.distort(-sx, -sy)
         return self.center_x_px + self.focal_x_px * xd, self.center_y_px + self.focal_y_px * yd
 
+    def check_image_size(self, width_px: int, height_px: int, source: str) -> None:
+        """Raise :class:`CameraModelError` naming ``source`` when an image of ``width_px`` × ``height_px`` pixels
+        is not this camera's (a camera file for another sensor, or a binned frame): its principal point and
+        focal length in pixels would be wrong, and star ID would return an attitude and field of view for a
+        camera the frame did not come from."""
+        if (int(width_px), int(height_px)) != (self.width_px, self.height_px):
+            raise CameraModelError(f"{source}: the image is {int(width_px)}×{int(height_px)} px but the camera is "
+                                   f"{self.width_px}×{self.height_px} px (width × height); give the camera of "
+                                   "this frame")
+
     def in_frame(self, x_px: ArrayLike, y_px: ArrayLike, margin_px: float = 0.0) -> NDArray[np.bool_]:
         """True where (x, y) lies inside the image, at least ``margin_px`` from its edges."""
         x, y = _as_xy(x_px, y_px)

@@ -66,8 +66,10 @@ def _parse_prior(text: str | None) -> tuple[float, float, float] | None:
     return values  # type: ignore[return-value]
 
 
-def _detections(path: Path) -> tuple[object, str | None, object]:
-    """The detections table of ``path``, the epoch its metadata or header gives (or None), and a frame's WCS."""
+def _detections(path: Path, camera) -> tuple[object, str | None, object]:
+    """The detections table of ``path``, the epoch its metadata or header gives (or None), and a frame's WCS;
+    InputError when the frame (or the frame a table was detected on, as its metadata says) is not ``camera``'s
+    size."""
     if not path.exists():
         raise InputError(f"{path}: no such file")
     if path.suffix.lower() in {".parquet", ".pq"}:
@@ -81,19 +83,26 @@ def _detections(path: Path) -> tuple[object, str | None, object]:
         except OSError:
             meta = {}
         epoch = meta.get(b"opnav.date_obs", b"").decode() or None
+        width, height = meta.get(b"opnav.image_width_px"), meta.get(b"opnav.image_height_px")
+        if width and height:
+            camera.check_image_size(int(width), int(height), f"{path} (detected on {width.decode()}×"
+                                    f"{height.decode()} px)")
         return table, epoch, None
     if path.suffix.lower() not in FRAME_SUFFIXES:
         raise InputError(f"{path}: neither a frame ({', '.join(sorted(FRAME_SUFFIXES))}) nor a .parquet table")
     try:
         from opnav.image import DetectionOptions, read_image
-        from opnav.image.run import detect_file
+        from opnav.image.run import detect_image
     except ImportError:
         raise InputError(f"{path}: frames need opnav.image, which is not installed; give a detections table") from None
     from opnav.compile_ahead import compile_star_id_ahead
 
+    image = read_image(path)
+    height, width = image.shape
+    camera.check_image_size(width, height, str(path))
     compile_star_id_ahead()  # a fresh installation: star ID's loops compile in a second process beside detection's
-    result = detect_file(path, DetectionOptions.star_id())  # the brightest objects that can be stars (docs/image.md)
-    return result.table, result.metadata.get("opnav.date_obs") or None, read_image(path).metadata.wcs
+    result = detect_image(image, DetectionOptions.star_id())  # the brightest objects that can be stars (docs/image.md)
+    return result.table, result.metadata.get("opnav.date_obs") or None, image.metadata.wcs
 
 
 def run(args: argparse.Namespace) -> None:
@@ -109,7 +118,7 @@ def run(args: argparse.Namespace) -> None:
         if not 0.0 <= args.fov_tolerance < 1.0:
             raise InputError(f"--fov-tolerance must be a fraction in [0, 1), got {args.fov_tolerance}")
         camera_options["fov_tolerance_frac"] = args.fov_tolerance
-    detections, epoch, wcs = _detections(Path(args.input))
+    detections, epoch, wcs = _detections(Path(args.input), camera)
     options = {"catalog": args.catalog, "epoch_utc": args.epoch or epoch, "mag_limit": args.mag_limit,
                **camera_options}
     prior = _parse_prior(args.prior)

@@ -125,11 +125,13 @@ def run_frame(context: ChainContext, frame: str | Path | np.ndarray, image_id: s
     metadata: dict[str, str] = {}
     try:
         if isinstance(frame, np.ndarray):
+            _timed(cpu, "read", context.camera.check_image_size, frame.shape[-1], frame.shape[0], f"{name} (array)")
             epoch = _timed(cpu, "read", context.epoch, image_id)
             detections = _timed(cpu, "detect", detect, frame, None, context.detection)
             metadata = {"opnav.image_source": "array"}
         else:
             image = _timed(cpu, "read", read_image, frame)
+            _timed(cpu, "read", context.camera.check_image_size, image.shape[1], image.shape[0], str(frame))
             epoch = _timed(cpu, "read", context.epoch, image_id)
             meta = image.metadata
             _timed(cpu, "read", check_epoch, epoch, meta.date_obs, meta.exptime_s, str(frame), image_id,
