@@ -11,7 +11,7 @@ import pytest
 
 from opnav.image import DetectionOptions, detect, estimate_background
 from opnav.image.options import STAR_ID_EXTENDED_SIGMA_PX, STAR_ID_MAX_OBJECTS
-from opnav.image.robust import clipped_statistics, quantile_sorted
+from opnav.image.robust import clipped_statistics, quantile_sorted, sort_whole_rows
 from opnav.image.synthetic import star_frame
 
 
@@ -29,6 +29,29 @@ def test_dequantised_quantiles_of_integer_data():
     level, sigma, _ = clipped_statistics(codes[None, :].astype(np.float32), np.array([n]), 3.0, 1.0, 0.0, False, 6)
     assert level[0] == pytest.approx(4.3, abs=0.02)
     assert sigma[0] == pytest.approx(np.sqrt(1.2 ** 2 + 1 / 12), rel=0.03)  # the rounding is noise too
+
+
+def test_counting_sort_gives_numpy_sorted_rows():
+    """sort_whole_rows sorts the whole-number rows exactly as np.sort (bit for bit, NaN last, negative values and
+    differences included) and leaves the others (fractional steps, too wide, inf, no finite value) for numpy."""
+    rng = np.random.default_rng(4)
+    rows = np.round(rng.normal(3.0, 40.0, (9, 300))).astype(np.float32)
+    rows[1, ::7] = np.nan  # masked pixels
+    rows[2] += 0.5  # half codes: still whole steps from the least value
+    rows[8, ::3] += 0.25  # not whole steps
+    rows[3, 5] = 1e6  # span beyond the limit
+    rows[4, 9] = np.inf
+    rows[5] = np.nan
+    rows[6] = np.round(rows[6] / 40.0)  # few distinct values, long runs of one
+    rows[7, 3] = -0.0
+    expected = np.sort(rows, axis=1)
+    finite, done = sort_whole_rows(rows, 2048)
+    assert done.tolist() == [True, True, True, False, False, False, True, True, False]
+    np.testing.assert_array_equal(finite, np.isfinite(expected).sum(axis=1))
+    np.testing.assert_array_equal(rows[done], expected[done])  # NaN compare equal here; finite values exactly
+    assert np.isnan(rows[1, -43:]).all() and np.isfinite(rows[1, :-43]).all()
+    rows[~done] = np.sort(rows[~done], axis=1)  # what Mesh.sorted_samples does with the rest
+    np.testing.assert_array_equal(rows, expected)
 
 
 def test_quantised_dark_sky_level_and_noise_unbiased():

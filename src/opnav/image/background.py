@@ -37,7 +37,8 @@ from scipy import ndimage
 from scipy.interpolate import CubicSpline
 
 from opnav.errors import InputError
-from opnav.image.robust import cell_samples, clipped_statistics, difference_sigma, matrix_product, sample_quantum
+from opnav.image.robust import (cell_samples, clipped_statistics, difference_sigma, matrix_product, sample_quantum,
+                                sort_whole_rows)
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +52,9 @@ CLIP_ITERATIONS = 6
 REFINE_BIAS_FRACTION = 0.02
 """The refinement of the cell levels runs when a cell median may miss the surface by more than this fraction
 of the noise (:func:`_median_bias`): on a flat or linear sky it would only add the medians' noise."""
+COUNTING_SORT_MAX_SPAN = 2048
+"""Cells whose whole-number samples span at most this many units are sorted by counting (robust.sort_whole_rows);
+wider ones (a 16-bit cell holding a star) by numpy."""
 MAP_STEPS_PER_CELL = 8
 """Maps are evaluated exactly every cell/8 px and interpolated bilinearly in between (Mesh)."""
 
@@ -139,17 +143,25 @@ class Mesh:
         return np.ascontiguousarray(view) if copy else view
 
     def sorted_samples(self, image: np.ndarray, mode: int = 0, surface: np.ndarray | None = None,
-                       step: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+                       step: int | None = None, whole: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Each cell's samples as one row, sorted with NaN last, and each row's finite count.
 
         ``mode`` as :func:`opnav.image.robust.cell_samples` (0 values, 1 horizontal differences,
-        2 values minus ``surface`` on the sample grid); ``step`` defaults to the mesh's.
+        2 values minus ``surface`` on the sample grid); ``step`` defaults to the mesh's. ``whole``: the
+        samples may be whole numbers (an integer frame), sorted by counting where they are; False for
+        continuous data (a filtered frame), which numpy sorts at once.
         """
         step = step or self.step
         dummy = surface if surface is not None else np.zeros((1, 1), dtype=np.float32)
         rows = cell_samples(image, self.ny, self.nx, self.cell_rows, self.cell_cols, step, mode, dummy)
-        rows.sort(axis=1)
-        return rows, np.isfinite(rows).sum(axis=1)
+        if not whole:
+            rows.sort(axis=1)
+            return rows, np.isfinite(rows).sum(axis=1)
+        finite, done = sort_whole_rows(rows, COUNTING_SORT_MAX_SPAN)
+        if not done.all():
+            rest = np.flatnonzero(~done)
+            rows[rest] = np.sort(rows[rest], axis=1)
+        return rows, finite
 
 
 def make_mesh(height: int, width: int, mesh_px: int) -> Mesh:
@@ -270,7 +282,7 @@ def _refinement(data: np.ndarray, mesh: Mesh, level: np.ndarray, clip_sigma: flo
     surface is off by up to half a code, more than it corrects.
     """
     surface = mesh.at_samples(level)
-    left, valid = mesh.sorted_samples(data, 2, surface)
+    left, valid = mesh.sorted_samples(data, 2, surface, whole=False)
     correction, _, _ = clipped_statistics(left, valid, clip_sigma, 0.0, 0.0, False, CLIP_ITERATIONS)
     return np.nan_to_num(correction.reshape(mesh.ny, mesh.nx))
 

@@ -24,6 +24,7 @@ from opnav.errors import InputError
 from opnav.image.background import estimate_background
 from opnav.image.components import measure_objects
 from opnav.image.fitting import FrameArrays, ObjectFits, fit_isolated, fit_regions
+from opnav.image.frame_passes import float32_copy
 from opnav.image.options import DetectionOptions
 from opnav.image.segment import FrameBuffers, find_objects, or_dummy, sharp_peaks
 from opnav.tables import columns, empty_table
@@ -60,8 +61,8 @@ def detect(pixels: np.ndarray, mask: np.ndarray | None = None, options: Detectio
         if unknown:
             raise InputError(f"detect: unknown option(s) {unknown}")
         opts = replace(opts, **overrides)
-    frame = _checked_pixels(pixels)
-    valid = _valid_pixels(frame, mask)
+    frame, finite = _checked_pixels(pixels)
+    valid = _valid_pixels(frame, finite, mask)
     background = estimate_background(frame, None if valid is None else ~valid, mesh_px=opts.mesh_px,
                                      mesh_filter=opts.mesh_filter, clip_sigma=opts.clip_sigma)
     buffers = FrameBuffers.allocate(background.mesh)
@@ -194,7 +195,8 @@ def empty_detections() -> pd.DataFrame:
     return table[columns("detections") + list(EXTRA_COLUMNS)]
 
 
-def _checked_pixels(pixels: np.ndarray) -> np.ndarray:
+def _checked_pixels(pixels: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The frame as float32 (``pixels`` itself when it is float32) and whether every pixel is finite."""
     array = np.asarray(pixels)
     if array.ndim != 2:
         raise InputError(f"detect: pixels must be a 2-D [row, column] array, not shape {array.shape}")
@@ -202,12 +204,16 @@ def _checked_pixels(pixels: np.ndarray) -> np.ndarray:
         raise InputError(f"detect: image of {array.shape} pixels is too small")
     if not np.issubdtype(array.dtype, np.number) or np.iscomplexobj(array):
         raise InputError(f"detect: pixels must be real numbers, not {array.dtype}")
-    return array.astype(np.float32, copy=False)
+    if array.dtype == np.float64:  # what read_image gives: convert and check in one pass
+        frame = np.empty(array.shape, dtype=np.float32)
+        return frame, bool(float32_copy(array, frame))
+    frame = array.astype(np.float32, copy=False)
+    return frame, bool(np.isfinite(frame.max()) and np.isfinite(frame.min()))  # max and min propagate NaN
 
 
-def _valid_pixels(frame: np.ndarray, mask: np.ndarray | None) -> np.ndarray | None:
-    """Usable pixels (finite and not masked), or None when all are; InputError when none is."""
-    finite = bool(np.isfinite(frame.max()) and np.isfinite(frame.min()))  # max and min propagate NaN
+def _valid_pixels(frame: np.ndarray, finite: bool, mask: np.ndarray | None) -> np.ndarray | None:
+    """Usable pixels (finite and not masked), or None when all are (``finite``: no NaN or inf in ``frame``);
+    InputError when none is."""
     if finite and (mask is None or not np.any(mask)):
         return None
     valid = np.isfinite(frame)

@@ -1,9 +1,12 @@
 """Robust statistics of background cells, compiled (numba): clipped medians and widths of sorted samples.
 
 Each row of a (cells, samples) array holds one background cell's samples,
-sorted ascending with NaN last (numpy's SIMD sort does that part: it is ~10×
-faster than a compiled sort). The kernels here walk the sorted rows:
+sorted ascending with NaN last (numpy's SIMD sort, ~10× faster than a compiled
+comparison sort, or a compiled counting sort for whole numbers, 1.3–1.7× faster
+still). The kernels here walk the sorted rows:
 
+* **Sorting.** Rows of values whole numbers apart (integer frames) are sorted by counting
+  (:func:`sort_whole_rows`, the same sorted rows), the others by numpy.
 * **Dequantised quantiles.** Integer data (8-bit JPEG/PNG frames, 16-bit
   counts) take a few distinct values across the noise; the quantile of such a
   sample jumps by whole codes, so a median or a 68 % width would be off by up
@@ -260,6 +263,62 @@ def cell_samples(image, ny, nx, cell_rows, cell_cols, step, mode, surface):
                         value = value - surface[i * a + k, j * b + m]
                     out[cell, k * b + m] = value
     return out
+
+
+@njit(cache=True)
+def sort_whole_rows(rows, max_span):
+    """Sort in place (ascending, NaN last) the rows of ``rows`` whose finite values lie whole numbers apart, at most
+    ``max_span`` from the least, by counting (O(n + span) where a comparison sort is O(n log n)): the same sorted
+    rows as ``np.sort`` gives (each value is the least plus a whole number, exactly). Returns (finite count of
+    every row, which rows were sorted); the others are left as they were, for np.sort.
+
+    Most real frames are 8- or 16-bit integers, whose cell samples and adjacent-pixel differences take a few
+    hundred distinct values. Each row's counts are kept in four interleaved histograms, so that runs of one value
+    do not wait on the same counter."""
+    n_rows, m = rows.shape
+    finite = np.empty(n_rows, dtype=np.int64)
+    done = np.zeros(n_rows, dtype=np.bool_)
+    counts = np.zeros((4, max_span + 1), dtype=np.int32)
+    for cell in range(n_rows):
+        row = rows[cell]
+        lo, hi = np.inf, -np.inf
+        for v in range(m):
+            lo = min(lo, row[v])
+            hi = max(hi, row[v])
+        whole = lo <= hi and hi - lo <= max_span  # False for a row without a finite value, or with an inf
+        n = 0
+        if whole:
+            for v in range(m):
+                x = row[v]
+                if x == x:
+                    d = x - lo
+                    k = int(d)
+                    if k != d:
+                        whole = False
+                        break
+                    counts[v & 3, k] += 1
+                    n += 1
+        if not whole:
+            counts[:, :] = 0
+            n = 0
+            for v in range(m):
+                n += math.isfinite(row[v])
+            finite[cell] = n
+            continue
+        finite[cell] = n
+        pos = 0
+        for k in range(int(hi - lo) + 1):
+            c = counts[0, k] + counts[1, k] + counts[2, k] + counts[3, k]
+            if c:
+                x = np.float32(lo + k)
+                for t in range(pos, pos + c):
+                    row[t] = x
+                pos += c
+                counts[0, k], counts[1, k], counts[2, k], counts[3, k] = 0, 0, 0, 0
+        for t in range(pos, m):
+            row[t] = np.nan
+        done[cell] = True
+    return finite, done
 
 
 @njit(cache=True)

@@ -155,7 +155,7 @@ def _threshold_mesh(filtered: np.ndarray, background: Background, noise_gain: fl
     mesh = background.mesh
     # every other sample of the pixel statistics' grid: the filtered frame is smooth over the filter's width,
     # so closer samples add little, and the offsets only need a fraction of the noise
-    samples, valid = mesh.sorted_samples(filtered, step=2 * mesh.step)
+    samples, valid = mesh.sorted_samples(filtered, step=2 * mesh.step, whole=False)
     offset, spread, _ = clipped_statistics(samples, valid, clip_sigma, 0.0, 0.0, False, CLIP_ITERATIONS)
     predicted = noise_gain * background.rms_mesh.ravel()
     ratio = spread / predicted
@@ -181,16 +181,15 @@ def sharp_peaks(residual: np.ndarray, rms: np.ndarray, rows: np.ndarray, cols: n
     than a track).
     """
     height, width = residual.shape
+    above, below = np.maximum(rows - 1, 0), np.minimum(rows + 1, height - 1)
+    before, after = np.maximum(cols - 1, 0), np.minimum(cols + 1, width - 1)
     peak = residual[rows, cols]
-    up = residual[np.maximum(rows - 1, 0), cols]
-    down = residual[np.minimum(rows + 1, height - 1), cols]
-    left = residual[rows, np.maximum(cols - 1, 0)]
-    right = residual[rows, np.minimum(cols + 1, width - 1)]
+    up, down, left, right = residual[above, cols], residual[below, cols], residual[rows, before], residual[rows, after]
     noise = rms / np.sqrt(2.0)
     limit = (1.0 - max_sharpness) * peak
     sharp = (0.5 * (up + down) + noise < limit) | (0.5 * (left + right) + noise < limit)
-    diagonal = [residual[np.clip(rows + dr, 0, height - 1), np.clip(cols + dc, 0, width - 1)]
-                for dr in (-1, 1) for dc in (-1, 1)]
-    neighbours = np.stack([up, down, left, right, *diagonal])
-    single = (neighbours < 3.0 * rms).all(axis=0)
+    low = 3.0 * rms
+    single = (up < low) & (down < low) & (left < low) & (right < low)
+    for r, c in ((above, before), (above, after), (below, before), (below, after)):  # the diagonal neighbours
+        single &= residual[r, c] < low
     return sharp & (peak > 0), single
