@@ -134,10 +134,11 @@ def _stamp_terms(edge0, n_pix, centre, sigma, value, d_centre, d_sigma):
 
 
 @njit(cache=True)
-def _cholesky(a):
-    """Lower Cholesky factor of the symmetric positive-definite ``a``; all NaN when ``a`` is not."""
+def _cholesky(a, low):
+    """Lower Cholesky factor of the symmetric positive-definite ``a``, written into ``low`` (all NaN when ``a`` is
+    not). Into a given array: a fit factors a matrix at every iteration, and allocating costs more than that."""
     n = a.shape[0]
-    low = np.zeros((n, n))
+    low[:, :] = 0.0
     for i in range(n):
         for j in range(i + 1):
             s = a[i, j]
@@ -145,30 +146,27 @@ def _cholesky(a):
                 s -= low[i, m] * low[j, m]
             if i == j:
                 if not s > 0:
-                    return np.full((n, n), np.nan)
+                    low[:, :] = np.nan
+                    return
                 low[i, i] = math.sqrt(s)
             else:
                 low[i, j] = s / low[j, j]
-    return low
 
 
 @njit(cache=True)
-def _cholesky_solve(low, b):
-    """x with (low·lowᵀ)·x = b."""
+def _cholesky_solve(low, b, x, y):
+    """``x`` with (low·lowᵀ)·x = b (``y``: scratch of the same length)."""
     n = low.shape[0]
-    y = np.empty(n)
     for i in range(n):
         s = b[i]
         for m in range(i):
             s -= low[i, m] * y[m]
         y[i] = s / low[i, i]
-    x = np.empty(n)
     for i in range(n - 1, -1, -1):
         s = y[i]
         for m in range(i + 1, n):
             s -= low[m, i] * x[m]
         x[i] = s / low[i, i]
-    return x
 
 
 @njit(cache=True, error_model="numpy")
@@ -384,6 +382,8 @@ def fit_one(data, weight_mask, bg_var, row0, col0, x0, y0, flux0, sigma0, gain, 
     damped = np.empty((n_par, n_par))
     no_photon = np.empty((0, 0))
     inv_var = 1.0 / bg_var
+    low = np.empty((n_par, n_par))
+    step, scratch = np.empty(n_par), np.empty(n_par)
     iterations = 0
     for _ in range(max_iterations):
         iterations += 1
@@ -392,7 +392,8 @@ def fit_one(data, weight_mask, bg_var, row0, col0, x0, y0, flux0, sigma0, gain, 
         damped[:, :] = normal
         for p in range(n_par):
             damped[p, p] = normal[p, p] * (1.0 + 1e-3) if normal[p, p] > 0 else 1.0
-        step = _cholesky_solve(_cholesky(damped), gradient)
+        _cholesky(damped, low)
+        _cholesky_solve(low, gradient, step, scratch)
         largest_move, largest_relative = 0.0, 0.0
         sigma = params[3 * k]
         for p in range(n_par):
@@ -420,13 +421,14 @@ def fit_one(data, weight_mask, bg_var, row0, col0, x0, y0, flux0, sigma0, gain, 
     for p in range(n_par):
         damped[p, :] = normal[p, :]
         damped[p, p] = normal[p, p] * (1.0 + 1e-12)
-    low = _cholesky(damped)
+    _cholesky(damped, low)
     inverse = np.empty((n_par, n_par))  # H⁻¹, H = JᵀWJ
     unit = np.zeros(n_par)
     for p in range(n_par):
         unit[:] = 0.0
         unit[p] = 1.0
-        inverse[:, p] = _cholesky_solve(low, unit)
+        _cholesky_solve(low, unit, step, scratch)
+        inverse[:, p] = step
     scale, excess, factor = _covariance_model(inverse, photon, chi2, used, signal, n_par, gain)
     inv_gain = excess / factor if factor > 0.0 else 0.0
     finite = True

@@ -164,7 +164,7 @@ def _selection(opts: DetectionOptions, flag: np.ndarray, snr: np.ndarray, flux: 
     """
     ok = flag == "ok"
     flagged = ~ok
-    if flagged.any():
+    if flagged.any() and log.isEnabledFor(logging.INFO):
         counts = dict(zip(*np.unique(flag[flagged], return_counts=True)))
         log.info("detect: %s %s", "kept (flag column)" if opts.keep_flagged else "dropped",
                  {str(k): int(v) for k, v in counts.items()})

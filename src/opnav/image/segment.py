@@ -25,6 +25,7 @@ used by the deblending test is f·σ·√Σk².
 
 from __future__ import annotations
 
+import functools
 import logging
 from dataclasses import dataclass
 
@@ -91,19 +92,25 @@ class FrameBuffers:
     def allocate(cls, mesh: Mesh) -> FrameBuffers:
         """Uninitialised buffers for a frame of ``mesh`` (its height and width), carved from one block."""
         shape, padded = (mesh.height, mesh.width), mesh.padded_shape
-        layout = [(shape, np.float32), (shape, np.float32), (shape, np.bool_), (shape, np.int32),
-                  (padded, np.float32)]
-        sizes = [-(-(int(np.prod(s)) * np.dtype(t).itemsize) // 64) * 64 for s, t in layout]  # 64-byte aligned
-        block = np.empty(sum(sizes), dtype=np.uint8)
-        starts = np.r_[0, np.cumsum(sizes)]
-        return cls(*(block[start:start + int(np.prod(s)) * np.dtype(t).itemsize].view(t).reshape(s)
-                     for start, (s, t) in zip(starts, layout)))
+        layout = [(shape, np.float32, 4), (shape, np.float32, 4), (shape, np.bool_, 1), (shape, np.int32, 4),
+                  (padded, np.float32, 4)]
+        nbytes = [s[0] * s[1] * itemsize for s, _, itemsize in layout]
+        block = np.empty(sum(-(-n // 64) * 64 for n in nbytes), dtype=np.uint8)  # each array 64-byte aligned
+        arrays, start = [], 0
+        for (s, dtype, _), n in zip(layout, nbytes):
+            arrays.append(block[start:start + n].view(dtype).reshape(s))
+            start += -(-n // 64) * 64
+        return cls(*arrays)
 
 
+@functools.lru_cache(maxsize=8)
 def gaussian_kernel(sigma_px: float) -> tuple[np.ndarray, float]:
-    """1-D normalised Gaussian kernel of σ ``sigma_px`` and the noise gain √Σk² of its 2-D square."""
+    """1-D normalised Gaussian kernel of σ ``sigma_px`` and the noise gain √Σk² of its 2-D square.
+
+    Memoized (every frame of a set asks for the same one); the kernel is read-only."""
     half = max(1, int(np.ceil(4 * sigma_px)))
     kernel = cv2.getGaussianKernel(2 * half + 1, sigma_px, cv2.CV_32F)[:, 0]
+    kernel.flags.writeable = False
     return kernel, float(np.sum(kernel ** 2))
 
 
