@@ -94,3 +94,24 @@ def test_stars_only_at_the_principal_point_give_no_field_of_view():
     camera = PinholeCamera.from_fov(100, 100, 5.0)
     with pytest.raises(DistortionInversionError):
         pinhole_equivalent_fov(camera, corner_radius2(camera), np.array([[1.0, 0.0, 0.0]]), np.ones(1))
+
+
+def test_verification_depth_serves_the_narrowest_field_of_a_search(tmp_path):
+    """With the field of view searched over 3–30°, the catalog verification matches against must be deep enough
+    for a 3° frame, not for the nominal camera's 15°: on 5.7° crops of the real 16 mm frames the nominal depth
+    left a ninth as many catalog stars as detections, and 10 of the 23 crops the known field solved unsolved."""
+    from opnav.catalog import load_catalog
+    from opnav.starid import default_mag_limit, verification_depth
+    from opnav.starid.options import StarIdOptions
+    from opnav.starid.verify import camera_prior
+
+    hipparcos = load_catalog("hipparcos", cache_dir=tmp_path)
+    nominal = PinholeCamera.from_fov(808, 608, 15.0)
+    searched = camera_prior(nominal, StarIdOptions(fov_search_deg=(3.0, 30.0)))
+    deep = verification_depth(hipparcos, nominal, searched, 25)
+    three = PinholeCamera.from_fov(808, 608, 3.0 * 808 / 608)  # narrow side 3°
+    assert deep >= default_mag_limit(hipparcos, three, 25) - 1e-9
+    assert deep > default_mag_limit(hipparcos, nominal, 25) + 0.5
+    known = camera_prior(nominal, StarIdOptions())
+    assert verification_depth(hipparcos, nominal, known, 25) == pytest.approx(
+        default_mag_limit(hipparcos, nominal, 25), abs=0.05)

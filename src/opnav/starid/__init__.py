@@ -51,7 +51,7 @@ from opnav.starid.resources import (StarIdResources, blended_stars, cached_catal
                                     databases_for, default_mag_limit, load_resources, narrow_fov_deg)
 from opnav.starid.solution import (Attitude, attitude_from_table, attitude_table, no_solution_attitude_table)
 from opnav.starid.tracking import solve_tracking
-from opnav.starid.verify import CameraSolution, Detections, camera_prior
+from opnav.starid.verify import CameraPrior, CameraSolution, Detections, camera_prior
 
 log = logging.getLogger(__name__)
 
@@ -189,6 +189,17 @@ def _databases(objects: dict[str, Any], catalog: StarCatalog, camera: PinholeCam
     return databases
 
 
+def verification_depth(catalog: StarCatalog, camera: PinholeCamera, prior: CameraPrior, n_detections: int) -> float:
+    """The catalog depth verification matches against when no ``mag_limit`` is given: :func:`default_mag_limit`
+    for the *narrowest* field the plate-scale window allows (``prior.scale_window``), so that a field of view
+    searched over 3–30° still finds, on a 5° frame, as many catalog stars as detections (the nominal camera's
+    field would leave it a ninth as many, too few for any chance-match probability to verify), at most
+    HIPPARCOS_MAG_CAP. A known field of view (the window ±1 %) gives its own depth."""
+    g = prior.scale_window[1]
+    narrowest = dataclasses.replace(camera, focal_x_px=camera.focal_x_px * g, focal_y_px=camera.focal_y_px * g)
+    return default_mag_limit(catalog, narrowest, n_detections)
+
+
 def _identify(prepared: Detections, camera: PinholeCamera, opts: StarIdOptions, objects: dict[str, Any]) -> StarMatch:
     from opnav.starid.warmup import ensure_compiled
     ensure_compiled()
@@ -203,15 +214,15 @@ def _identify(prepared: Detections, camera: PinholeCamera, opts: StarIdOptions, 
         epoch = 2000.0
     else:
         epoch = epoch_to_jyear(opts.epoch_utc)
-    mag_limit = opts.mag_limit if opts.mag_limit is not None else default_mag_limit(catalog, camera,
-                                                                                    len(prepared))
+    refit = camera_prior(camera, opts)
+    mag_limit = opts.mag_limit if opts.mag_limit is not None else verification_depth(catalog, camera, refit,
+                                                                                     len(prepared))
     verification_catalog = catalog_to(catalog, float(mag_limit))
     prior = objects.get("prior_matrix")
     if prior is None and opts.prior_radec_roll_deg is not None:
         prior = attitude_from_radec_roll(*opts.prior_radec_roll_deg)
     mode = opts.mode if opts.mode != "auto" else ("tracking" if prior is not None else "lost_in_space")
     method = f"{mode}+{opts.wahba_method}"
-    refit = camera_prior(camera, opts)
     blended = blended_stars(verification_catalog, catalog, camera, opts)  # they leave the fit (verify_model)
     if mode == "tracking":
         if prior is None:

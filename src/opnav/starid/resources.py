@@ -115,25 +115,33 @@ def blended_stars(catalog: StarCatalog, neighbours: StarCatalog, camera: Pinhole
                     float(options.blend_pull_px))
 
 
+@functools.lru_cache(maxsize=8)
+def _unit_tree(catalog: StarCatalog) -> tuple[np.ndarray, cKDTree]:
+    """Reference-epoch ICRF unit vectors of ``catalog``'s stars and their KD-tree (memoized per catalog object:
+    catalogs are immutable)."""
+    from opnav.frames import radec_deg_to_unit
+    units = radec_deg_to_unit(catalog.ra_deg, catalog.dec_deg)
+    units.setflags(write=False)
+    return units, cKDTree(units)
+
+
 @functools.lru_cache(maxsize=32)
 def _blended(catalog: StarCatalog, neighbours: StarCatalog, pixel_rad: float, radius_px: float,
              pull_px: float) -> np.ndarray:
-    from opnav.frames import radec_deg_to_unit
     flags = np.zeros(len(catalog), dtype=np.bool_)
     if len(catalog) and len(neighbours):
-        units = radec_deg_to_unit(catalog.ra_deg, catalog.dec_deg)
-        other = radec_deg_to_unit(neighbours.ra_deg, neighbours.dec_deg)
+        units, tree = _unit_tree(catalog)
+        other, other_tree = _unit_tree(neighbours)
         chord = 2.0 * np.sin(0.5 * radius_px * pixel_rad)
         mags, other_mags = np.asarray(catalog.mag, float), np.asarray(neighbours.mag, float)
-        for i, near in enumerate(cKDTree(other).query_ball_point(units, chord)):
-            if len(near) < 2:  # the star itself only
-                continue
-            near = np.asarray(near)
-            separation = np.arccos(np.clip(other[near] @ units[i], -1.0, 1.0)) / pixel_rad
-            ratio = np.where(np.isfinite(other_mags[near]) & np.isfinite(mags[i]),
-                             10.0 ** (-0.4 * (other_mags[near] - mags[i])), 1.0)
-            pull = separation * ratio / (1.0 + ratio)
-            flags[i] = bool(np.any((separation > 1e-3) & (pull > pull_px)))  # itself: separation 0
+        # every (star, neighbour) pair within the chord at once (one tree query, no loop over the stars)
+        pairs = tree.sparse_distance_matrix(other_tree, chord, output_type="ndarray")
+        star, near = pairs["i"], pairs["j"]
+        separation = np.arccos(np.clip(np.einsum("ij,ij->i", other[near], units[star]), -1.0, 1.0)) / pixel_rad
+        ratio = np.where(np.isfinite(other_mags[near]) & np.isfinite(mags[star]),
+                         10.0 ** (-0.4 * (other_mags[near] - mags[star])), 1.0)
+        pull = separation * ratio / (1.0 + ratio)
+        flags[star[(separation > 1e-3) & (pull > pull_px)]] = True  # the star itself: separation 0
     flags.setflags(write=False)
     return flags
 
