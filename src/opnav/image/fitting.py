@@ -114,8 +114,8 @@ def first_guess_xy(residual: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> 
     """Centre of mass of the positive 3×3 pixels around each peak, opnav convention (centre + 0.5)."""
     height, width = residual.shape
     d = np.arange(-1, 2)
-    rr = np.clip(rows[:, None, None] + d[None, :, None], 0, height - 1)
-    cc = np.clip(cols[:, None, None] + d[None, None, :], 0, width - 1)
+    rr = np.minimum(np.maximum(rows[:, None, None] + d[None, :, None], 0), height - 1)  # np.clip, without its overhead
+    cc = np.minimum(np.maximum(cols[:, None, None] + d[None, None, :], 0), width - 1)
     v = np.maximum(residual[rr, cc].astype(np.float64), 0.0)
     total = v.sum(axis=(1, 2))
     total = np.where(total > 0, total, 1.0)
