@@ -19,14 +19,16 @@ points with the same counts must give no solution. Outcomes: solved (attitude wi
 pointing within 1′), wrong (returned but outside that), no solution. Peers are judged on the
 boresight direction only (their roll conventions differ); a peer answer more than 1′ off is wrong.
 
-Solve times are medians over the solved frames, taken twice: interleaved (opnav and tetra3rs take each frame
-in turn, so that a drift of the machine's speed touches both alike, and each starts with caches the other has
-used, as star ID between the other steps of a pipeline does) and in blocks of 50 frames (each solver through
-a block, then the next: warm caches, drift still shared; cedar-solve runs all frames this way in its own
-process). opnav's headline time is ``opnav.starid.identify_centroids`` on the frame's arrays (x, y, σ, flux
-in; attitude and matched stars out), as the peers are timed (tetra3rs ``solve_from_centroids`` on an array;
-cedar-solve in its own process on arrays); ``identify_stars`` (detections DataFrame in, stars DataFrame out)
-is printed beside it. The compiled kernels are loaded (or compiled) before any timing. Ratios compare
+Solve times are CPU time (``time.process_time``: what other processes on the shared cores take does not
+count; tetra3rs solves in the calling thread, so its CPU time is its wall time on an idle machine), medians
+over the solved frames, taken twice: interleaved (opnav and tetra3rs take each frame in turn, so that a drift
+of the machine's speed touches both alike, and each starts with caches the other has used, as star ID between
+the other steps of a pipeline does) and in blocks of 50 frames (each solver through a block, then the next:
+warm caches, drift still shared; cedar-solve runs all frames this way in its own process, wall time). opnav's
+headline time is ``opnav.starid.identify_centroids`` on the frame's arrays (x, y, σ, flux in; attitude and
+matched stars out), as the peers are timed (tetra3rs ``solve_from_centroids`` on an array; cedar-solve in its
+own process on arrays); ``identify_stars`` (detections DataFrame in, stars DataFrame out) is printed beside it.
+The compiled kernels are loaded (or compiled) before any timing. Ratios compare
 medians taken in the same run.
 
 cedar-solve runs in benchmarks/.venv-cedar (created by benchmarks/setup_cedar.sh); its databases are
@@ -171,7 +173,7 @@ def solve_opnav(cam, options: dict, det: pd.DataFrame, truth, n_stars: int, api:
     reported σ) in arcsec)."""
     arrays = (det["x_px"].to_numpy(float), det["y_px"].to_numpy(float),
               (0.5 * (det["sigma_x_px"] + det["sigma_y_px"])).to_numpy(float), det["flux"].to_numpy(float))
-    start = time.perf_counter()
+    start = time.process_time()
     try:
         if api == "centroids":
             att = identify_centroids(arrays[0], arrays[1], cam.camera, sigma_px=arrays[2], brightness=arrays[3],
@@ -179,8 +181,8 @@ def solve_opnav(cam, options: dict, det: pd.DataFrame, truth, n_stars: int, api:
         else:
             _, att = identify_stars(det, cam.camera, **options)
     except NoSolutionError:
-        return ("none", (time.perf_counter() - start) * 1e3, n_stars, None, None)
-    ms = (time.perf_counter() - start) * 1e3
+        return ("none", (time.process_time() - start) * 1e3, n_stars, None, None)
+    ms = (time.process_time() - start) * 1e3
     if truth is None:
         return ("wrong", ms, n_stars, None, None)
     err = Rotation.from_matrix(att.matrix @ truth.T).as_rotvec()
@@ -286,10 +288,10 @@ def solve_tetra3rs(cam, db, det: pd.DataFrame, truth, n_stars: int):
     w, h = cam.camera.width_px, cam.camera.height_px
     pts = np.column_stack([det["x_px"] - w / 2, det["y_px"] - h / 2, det["flux"]]).astype(float)
     pts = pts[np.argsort(-pts[:, 2])]
-    start = time.perf_counter()
+    start = time.process_time()
     r = db.solve_from_centroids(pts, fov_estimate_deg=cam.camera.fov_x_deg, fov_max_error_deg=0.05,
                                 image_shape=(h, w), solve_timeout_ms=200)
-    ms = (time.perf_counter() - start) * 1e3
+    ms = (time.process_time() - start) * 1e3
     if not r:
         return ("none", ms, n_stars)
     if truth is None:
@@ -382,6 +384,9 @@ def main() -> None:
     parser.add_argument("--no-tetra3rs", action="store_true")
     parser.add_argument("--realframes", type=Path, metavar="DIR", help="a folder of real frames with reference.csv")
     parser.add_argument("--repeat", type=int, default=3, help="timing repeats per real frame (median taken)")
+    parser.add_argument("--crop", type=float, default=None, metavar="FRACTION",
+                        help="with --realframes: the centred FRACTION of each frame's width and height (narrower "
+                             "fields from the same optics; cedar-solve, which reads the files, is left out)")
     parser.add_argument("--distorted", type=int, default=0, metavar="N",
                         help="N rendered frames with radial distortion: the fitted k1, the residual after the refit "
                              "against the centroid sigma, the WCS (benchmarks/starid_distorted.py)")
@@ -393,8 +398,8 @@ def main() -> None:
             return
     if args.realframes is not None:
         from starid_realframes import run
-        run(args.realframes, args.repeat, not args.no_tetra3rs, not args.no_cedar, CEDAR_PY,
-            ROOT / "benchmarks/cedar_worker.py", BENCH, write_hip_main)
+        run(args.realframes, args.repeat, not args.no_tetra3rs, not args.no_cedar and args.crop is None, CEDAR_PY,
+            ROOT / "benchmarks/cedar_worker.py", BENCH, write_hip_main, crop=args.crop)
         return
     hipparcos = load_catalog("hipparcos", cache_dir=ROOT / "resources/catalogs")
     names = ["navcam", "startracker"] if args.camera == "both" else [args.camera]

@@ -129,7 +129,7 @@ def test_compiled_projection_follows_the_camera_model():
     """The verification's compiled projection (opnav.starid.camera_fit) puts stars where
     PinholeCamera.uvw_to_pixel does, with distortion, unequal focal lengths and an off-centre principal point
     (a sign or axis slip would not)."""
-    from opnav.starid.camera_fit import N_PARAMS, P_A1, P_A2, _project
+    from opnav.starid.camera_fit import N_PARAMS, P_A1, P_A2, P_SCALE, _project
     from opnav.starid.verify import corner_radius2
 
     camera = PinholeCamera(width_px=1000, height_px=700, focal_x_px=9000.0, focal_y_px=8900.0, center_x_px=480.0,
@@ -145,6 +145,6 @@ def test_compiled_projection_follows_the_camera_model():
     jac = np.zeros((2, N_PARAMS))
     parameters = camera_parameters(camera)
     for k, direction in enumerate(camera_dirs @ matrix):
-        px, py, ok = _project(direction, matrix, theta, parameters, jac, True)
+        px, py, ok = _project(direction, matrix, theta, np.exp(theta[P_SCALE]), parameters, jac, True)
         assert ok and px == pytest.approx(x[k], abs=1e-7) and py == pytest.approx(y[k], abs=1e-7)
     assert edge_fov_x_deg(PinholeCamera.from_fov(1000, 700, 8.0)) == pytest.approx(8.0, abs=1e-9)

@@ -17,8 +17,9 @@ from opnav.catalog import load_catalog
 from opnav.frames import radec_deg_to_unit
 from opnav.starid import StarIdOptions, prepare_centroids
 from opnav.starid.database import RATIO_SCALE, DatabaseOptions, build_database, key_count, pattern_geometry, ratio_keys
-from opnav.starid.kernels import pattern_rotation, search_patterns
-from opnav.starid.lost_in_space import quads_of
+from opnav.starid.frame_kernels import trial_vectors
+from opnav.starid.kernels import pattern_rotation, search_levels
+from opnav.starid.lost_in_space import level_bounds, quads_of
 from starid_sim import project_catalog
 
 EPOCH = 2015.0
@@ -69,42 +70,80 @@ def _reference_search(vectors, sigma_rad, quads, span, database, options, log_lo
     return int(usable.sum()), hits
 
 
+def _search(prepared, database, quads, bounds, level, max_levels, window, max_hits, expected_before=0.0):
+    """opnav.starid.kernels.search_levels at the nominal plate scale (no systematic σ), as the solver calls it."""
+    tables = database.search_tables
+    rows = np.arange(len(prepared))
+    return search_levels(prepared.vectors_uvw, prepared.sigma_rad, rows, 1.0, 0.0, database.pattern_span_rad * 1.06,
+                         StarIdOptions().pattern_n_sigma, window[0], window[1], 0.0, quads, bounds, level, max_levels,
+                         expected_before, tables.key_start, tables.rank_terms, tables.log_edges, tables.ratios,
+                         tables.patterns, tables.star_vectors, tables.cdf_start, tables.cdf_step, tables.cdf, max_hits)
+
+
+def _frame(catalog, seed, n=12):
+    """The ``n`` brightest stars of a random pointing near (80°, −20°), 0.2 px noise: (prepared, truth, indices)."""
+    rng = np.random.default_rng(seed)
+    truth = attitude_from_radec_roll(80.0 + rng.uniform(-3, 3), -20.0 + rng.uniform(-3, 3), rng.uniform(0, 360))
+    index, x, y = project_catalog(catalog, CAMERA, truth, EPOCH)
+    order = np.argsort(catalog.mag[index])[:n]
+    x, y = x[order] + rng.normal(0, 0.2, len(order)), y[order] + rng.normal(0, 0.2, len(order))
+    return prepare_centroids(x, y, CAMERA, StarIdOptions(), sigma_px=np.full(len(x), 0.2)), truth, index[order]
+
+
 @pytest.mark.parametrize("seed", [1, 2, 3])
 @pytest.mark.parametrize("window", [(0.0, 0.0), (-0.05, 0.05)])
 def test_search_finds_exactly_the_patterns_within_tolerance(patch, seed, window):
     """The hash lookup finds what a brute-force scan finds, for a known plate scale and for a ±5 % window."""
     catalog, database = patch
-    rng = np.random.default_rng(seed)
-    truth = attitude_from_radec_roll(80.0 + rng.uniform(-3, 3), -20.0 + rng.uniform(-3, 3), rng.uniform(0, 360))
-    index, x, y = project_catalog(catalog, CAMERA, truth, EPOCH)
-    order = np.argsort(catalog.mag[index])[:12]
-    x, y = x[order] + rng.normal(0, 0.2, len(order)), y[order] + rng.normal(0, 0.2, len(order))
+    prepared, truth, stars_index = _frame(catalog, seed)
     options = StarIdOptions()
-    prepared = prepare_centroids(x, y, CAMERA, options, sigma_px=np.full(len(x), 0.2))
     quads = quads_of(len(prepared))  # read-only, as the solver passes it (one compiled signature)
-    span = database.pattern_span_rad * 1.06 + 4 * prepared.sigma_rad.max()
-    tables = database.search_tables
-    vectors, sigma = np.ascontiguousarray(prepared.vectors_uvw), np.ascontiguousarray(prepared.sigma_rad)
+    everything = np.array([0, len(quads)], dtype=np.int64)  # one level holding every quad
+    # the directions and σ the search forms (nominal scale, no systematic σ) and the span it looks up
+    vectors, sigma = trial_vectors(prepared.vectors_uvw, prepared.sigma_rad, np.arange(len(prepared)), 1.0, 0.0)
+    span = database.pattern_span_rad * 1.06 + 4 * sigma.max()
 
-    def search(max_hits):
-        return search_patterns(vectors, sigma, quads, span, options.pattern_n_sigma, window[0], window[1], 0.0,
-                               tables.key_start, tables.rank_terms, tables.log_edges, tables.ratios, tables.patterns,
-                               tables.star_vectors, tables.cdf_start, tables.cdf_step, tables.cdf, max_hits)
-
-    matrices, scales, dets, stars, looked_up, n_hits, taken, expected = search(10_000)
+    matrices, scales, dets, stars, directions, looked_up, n_hits, taken, expected, next_level, capped = _search(
+        prepared, database, quads, everything, 0, 1, window, 10_000)
     ref_looked_up, ref_hits = _reference_search(vectors, sigma, quads, span, database, options, *window)
     assert looked_up == ref_looked_up > 0
     assert n_hits == taken == len(ref_hits) > 0
-    assert expected > 0.0
+    assert expected > 0.0 and next_level == 1 and not capped
     # the true attitude and plate scale are among the candidates, with the right star pairs
     errors = [Rotation.from_matrix(m @ truth.T).magnitude() for m in matrices]
     best = int(np.argmin(errors))
     assert errors[best] < np.radians(30.0 / 3600.0) and scales[best] == pytest.approx(1.0, abs=2e-3)
-    assert np.array_equal(database.star_catalog_index[stars[best]], index[order][dets[best]])
+    assert np.array_equal(database.star_catalog_index[stars[best]], stars_index[dets[best]])
     assert np.allclose([np.linalg.det(m) for m in matrices], 1.0)
+    assert np.array_equal(directions, database.search_tables.star_vectors[stars])
     # a cap on the hits taken is respected
-    capped = search(1)
-    assert capped[5] == n_hits and capped[6] == 1 and len(capped[0]) <= 1
+    limited = _search(prepared, database, quads, everything, 0, 1, window, 1)
+    assert limited[6] == n_hits and limited[7] == 1 and len(limited[0]) <= 1
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_search_through_levels_is_the_search_level_by_level(patch, seed):
+    """Searching several levels in one call (opnav.starid.kernels.search_levels) returns what calling it once per
+    level returns at the first level with candidates: the same candidates, counts summed and the expected chance
+    hits accumulated level by level (bitwise), the next level; with its cap reached it searches nothing."""
+    catalog, database = patch
+    prepared, _, _ = _frame(catalog, seed, n=16)
+    quads, bounds = quads_of(len(prepared)), level_bounds(len(prepared))
+    window = (-0.01, 0.01)
+    fused = _search(prepared, database, quads, bounds, 0, len(bounds), window, 400, 0.25)
+    level, looked_up, hits, taken, expected = 0, 0, 0, 0, 0.25
+    while True:
+        one = _search(prepared, database, quads, bounds, level, 1, window, 400 - taken, expected)
+        looked_up, hits, taken, expected, level = looked_up + one[5], hits + one[6], taken + one[7], one[8], one[9]
+        if len(one[0]) or level == len(bounds) - 1:
+            break
+    assert len(fused[0]) > 0
+    for a, b in zip(fused[:5], one[:5]):
+        assert np.array_equal(a, b)
+    assert fused[5:10] == (looked_up, hits, taken, expected, level) and not fused[10]
+    # a search whose cap is already reached searches nothing and says so
+    spent = _search(prepared, database, quads, bounds, 0, len(bounds), window, 0, 0.25)
+    assert spent[10] and spent[5:10] == (0, 0, 0, 0.25, 0) and len(spent[0]) == 0
 
 
 def test_pattern_rotation_is_wahbas_optimum_and_refuses_a_mirror():

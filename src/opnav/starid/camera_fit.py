@@ -54,8 +54,9 @@ FIT_OK, FIT_TOO_FEW, FIT_SINGULAR = 0, -1, -2
 
 
 @njit(cache=True, error_model="numpy")
-def _project(direction, matrix, theta, camera, jac, want_jacobian):
-    """Pixel position of an ICRF unit vector; fills ``jac`` (2, N_PARAMS) when asked.
+def _project(direction, matrix, theta, g, camera, jac, want_jacobian):
+    """Pixel position of an ICRF unit vector; fills ``jac`` (2, N_PARAMS) when asked. ``g`` is exp(θ_ln g), which
+    the caller takes once for all the stars it projects.
 
     Returns (x_px, y_px, ok): not ok behind the camera, beyond twice the corner radius, or where the radial
     model folds over (its radius no longer grows with the angle).
@@ -66,7 +67,6 @@ def _project(direction, matrix, theta, camera, jac, want_jacobian):
     v1 = matrix[1, 0] * direction[0] + matrix[1, 1] * direction[1] + matrix[1, 2] * direction[2]
     v2 = matrix[2, 0] * direction[0] + matrix[2, 1] * direction[1] + matrix[2, 2] * direction[2]
     xn, yn = -v1 / v0, -v2 / v0  # image x right, y down: v is left, w is up
-    g = np.exp(theta[P_SCALE])
     fx, fy = g * camera[0], g * camera[1]
     rc2 = camera[11]
     k1, k2, k3, p1, p2 = theta[P_A1] / rc2, theta[P_A2] / (rc2 * rc2), camera[8], camera[9], camera[10]
@@ -230,8 +230,9 @@ def _fit(directions, star_pos, det_pos, n, matrix, theta, camera, det_x, det_y, 
             gradient[a] = 0.0
             for b in range(m):
                 normal[a, b] = 0.0
+        g = np.exp(out_theta[P_SCALE])
         for p in range(n):
-            x, y, inside = _project(directions[star_pos[p]], out_matrix, out_theta, camera, jac, True)
+            x, y, inside = _project(directions[star_pos[p]], out_matrix, out_theta, g, camera, jac, True)
             if not inside:
                 return False
             rx, ry = det_x[det_pos[p]] - x, det_y[det_pos[p]] - y
@@ -284,8 +285,9 @@ def _project_all(directions, matrix, theta, camera, covariance, x, y, model_vari
     jac = np.zeros((2, N_PARAMS))
     width, height = camera[4], camera[5]
     n_inside = np.int64(0)
+    g = np.exp(theta[P_SCALE])
     for s in range(n_stars):
-        px, py, ok = _project(directions[s], matrix, theta, camera, jac, True)
+        px, py, ok = _project(directions[s], matrix, theta, g, camera, jac, True)
         inside[s] = ok and px >= 0.0 and px <= width and py >= 0.0 and py <= height
         if not inside[s]:
             continue
@@ -303,22 +305,23 @@ def _project_all(directions, matrix, theta, camera, covariance, x, y, model_vari
 
 
 @njit(cache=True, error_model="numpy")
+def _grown(values, capacity):
+    """A copy of ``values`` in a new array of ``capacity`` entries (the rest uninitialized)."""
+    out = np.empty(capacity, values.dtype)
+    out[: values.shape[0]] = values
+    return out
+
+
+@njit(cache=True, error_model="numpy")
 def _match(x, y, model_variance, inside, det_x, det_y, det_variance, n_det, system_variance, n_sigma, star_out,
            det_out):
     """One-to-one pairs within n_sigma·√(σ_det² + σ_model² + σ_sys²), smallest normalized distance first;
     returns their number."""
     k2 = n_sigma * n_sigma
-    count = np.int64(0)
-    for s in range(x.shape[0]):
-        if inside[s]:
-            base = model_variance[s] + system_variance
-            for d in range(n_det):
-                dx, dy = x[s] - det_x[d], y[s] - det_y[d]
-                if dx * dx + dy * dy <= k2 * (base + det_variance[d]):
-                    count += 1
-    pair_star = np.empty(count, np.int64)
-    pair_det = np.empty(count, np.int64)
-    pair_score = np.empty(count)
+    capacity = max(16, 2 * x.shape[0])  # one pass; grown when a crowded field pairs more
+    pair_star = np.empty(capacity, np.int64)
+    pair_det = np.empty(capacity, np.int64)
+    pair_score = np.empty(capacity)
     count = np.int64(0)
     for s in range(x.shape[0]):
         if inside[s]:
@@ -327,6 +330,11 @@ def _match(x, y, model_variance, inside, det_x, det_y, det_variance, n_det, syst
                 dx, dy = x[s] - det_x[d], y[s] - det_y[d]
                 limit = k2 * (base + det_variance[d])
                 if dx * dx + dy * dy <= limit:
+                    if count == capacity:
+                        capacity *= 2
+                        pair_star = _grown(pair_star, capacity)
+                        pair_det = _grown(pair_det, capacity)
+                        pair_score = _grown(pair_score, capacity)
                     pair_star[count], pair_det[count], pair_score[count] = s, d, (dx * dx + dy * dy) / limit
                     count += 1
     order = np.empty(count, np.int64)
@@ -411,9 +419,10 @@ def _residual_angles(directions, star_pos, residuals, n, matrix, theta, camera, 
     the projection's Jacobian for two rotations about axes perpendicular to the star (first order: residuals
     are a pixel or less)."""
     jac = np.zeros((2, N_PARAMS))
+    g = np.exp(theta[P_SCALE])
     for p in range(n):
         s = directions[star_pos[p]]
-        _project(s, matrix, theta, camera, jac, True)
+        _project(s, matrix, theta, g, camera, jac, True)
         c0 = matrix[0, 0] * s[0] + matrix[0, 1] * s[1] + matrix[0, 2] * s[2]
         c1 = matrix[1, 0] * s[0] + matrix[1, 1] * s[1] + matrix[1, 2] * s[2]
         c2 = matrix[2, 0] * s[0] + matrix[2, 1] * s[1] + matrix[2, 2] * s[2]

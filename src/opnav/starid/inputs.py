@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -11,7 +13,7 @@ from numpy.typing import NDArray
 
 from opnav.camera import CameraModelError, PinholeCamera
 from opnav.errors import InputError
-from opnav.starid.frame_kernels import pinhole_directions, usable_centroids
+from opnav.starid.kernels import centroid_inputs
 from opnav.starid.options import StarIdOptions
 from opnav.starid.verify import Detections
 
@@ -51,6 +53,37 @@ def prepare_detections(detections: pd.DataFrame, camera: PinholeCamera, options:
                              extended=extended, det_id=det_id, excluded=flagged)
 
 
+class InputConstants(NamedTuple):
+    """The scalars of a camera and options that opnav.starid.kernels.centroid_inputs takes after the arrays, in its
+    order."""
+
+    width_px: float
+    height_px: float
+    default_sigma_px: float
+    sigma_floor_px: float
+    pixel_scale_rad: float
+    catalog_sigma_rad: float
+    catalog_variance_px2: float
+    """Per-axis catalog variance in pixels at the nominal plate scale, px²."""
+    pinhole: bool
+    """The camera has no distortion (directions by the compiled pinhole formulas)."""
+    focal_x_px: float
+    focal_y_px: float
+    center_x_px: float
+    center_y_px: float
+
+
+@functools.lru_cache(maxsize=64)
+def _input_constants(camera: PinholeCamera, options: StarIdOptions) -> InputConstants:
+    """:class:`InputConstants` of ``camera`` under ``options``, memoized (both are immutable)."""
+    catalog_rad = math.radians(options.catalog_sigma_arcsec / 3600.0)
+    catalog_px = catalog_rad / camera.pixel_scale_rad
+    return InputConstants(float(camera.width_px), float(camera.height_px), float(options.centroid_sigma_px),
+                          float(options.centroid_sigma_floor_px), float(camera.pixel_scale_rad), catalog_rad,
+                          catalog_px**2, bool(camera.distortion.is_identity), float(camera.focal_x_px),
+                          float(camera.focal_y_px), float(camera.center_x_px), float(camera.center_y_px))
+
+
 def prepare_centroids(x_px: NDArray, y_px: NDArray, camera: PinholeCamera, options: StarIdOptions,
                       sigma_px: NDArray | None = None, brightness: NDArray | None = None,
                       extended: NDArray | None = None, det_id: NDArray | None = None,
@@ -77,21 +110,18 @@ def prepare_centroids(x_px: NDArray, y_px: NDArray, camera: PinholeCamera, optio
              else -np.arange(n, dtype=float))  # none given: the input order, first brightest
     sigma = (np.ascontiguousarray(sigma_px, dtype=float) if sigma_px is not None
              else np.full(n, options.centroid_sigma_px))
-    rows, x, y, sigma_px_total, sigma_rad, n_bad = usable_centroids(
-        x, y, sigma, level, left_out, float(camera.width_px), float(camera.height_px),
-        float(options.centroid_sigma_px), float(options.centroid_sigma_floor_px), float(camera.pixel_scale_rad),
-        math.radians(options.catalog_sigma_arcsec / 3600.0))
+    try:
+        constants = _input_constants(camera, options)
+    except TypeError:  # an unhashable option value
+        constants = _input_constants.__wrapped__(camera, options)
+    rows, x, y, sigma_px_total, sigma_rad, n_bad, variance, extended_rows, vectors = centroid_inputs(
+        x, y, sigma, level, left_out, flagged, *constants)
     if n_bad:
         log.warning("%d detection(s) with NaN or infinite centroids ignored", n_bad)
     ids = np.asarray(det_id)[rows].astype(np.int64) if det_id is not None else rows
-    if camera.distortion.is_identity:
-        vectors = pinhole_directions(x, y, float(camera.focal_x_px), float(camera.focal_y_px),
-                                     float(camera.center_x_px), float(camera.center_y_px))
-    else:
+    if not constants.pinhole:
         try:
             vectors = camera.pixel_to_uvw(x, y)
         except CameraModelError as error:
             raise InputError(f"detections: {error}") from None
-    catalog_px = math.radians(options.catalog_sigma_arcsec / 3600.0) / camera.pixel_scale_rad
-    return Detections(rows, ids, x, y, sigma_px_total, vectors, sigma_rad, flagged[rows],
-                      sigma_px_total**2 + catalog_px**2)
+    return Detections(rows, ids, x, y, sigma_px_total, vectors, sigma_rad, extended_rows, variance)

@@ -8,13 +8,18 @@ arrays in numba's nopython mode, compiled on first use and cached on disk
 (``cache=True``: once per installation, in ``__pycache__``; opnav.starid.warmup).
 ``NUMBA_DISABLE_JIT=1`` runs them as ordinary Python, for debugging.
 
-:func:`search_patterns` — the Tetra search (Brown & Stubis 2017; see
+:func:`search_levels` — the Tetra search (Brown & Stubis 2017; see
 ``opnav.starid.database`` for the hash): for each detection quadruple, the six
 edge angles, the sorted ratios, their quantization within the propagated
 tolerance (every corner of the bin box), the patterns of those keys whose size
 lies in the window of plate scales searched and whose ratios agree, and for
 each such hit the plate scale it implies and the 4-star attitude (SVD, Markley
-1988) with a test that all four stars fit it at that scale.
+1988) with a test that all four stars fit it at that scale. It takes the
+quadruples level by level (opnav.starid.lost_in_space.LEVELS) and returns at the
+first level that gives candidates, so that a frame crosses from Python into
+the compiled search once or twice rather than once per level (each crossing,
+with the trial directions and the n² edge angles it recomputes, cost about
+10 µs of a 0.4-ms solve).
 
 The verification (projection through the fitted camera, matching and the
 camera refit) is in ``opnav.starid.camera_fit``.
@@ -28,6 +33,8 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+from opnav.starid.frame_kernels import pinhole_directions, trial_vectors, usable_centroids
 
 
 SQRT2 = np.sqrt(2.0)
@@ -116,51 +123,42 @@ def pattern_rotation(body, reference, out):
 
 
 @njit(cache=True, error_model="numpy")
-def search_patterns(vectors, sigma_rad, quads, span_rad, n_sigma, log_scale_lo, log_scale_hi, ratio_slack,
-                    key_start, rank_terms, db_log_edges, db_ratios, db_patterns, star_vectors, cdf_start, cdf_step,
-                    cdf, max_hits):
-    """Candidate attitudes and plate scales from the detection quadruples ``quads`` (module docstring).
-
-    ``vectors`` (n, 3) detection unit vectors (camera frame) at the trial plate scale, ``sigma_rad`` (n,) their
-    1-σ per-axis errors; ``quads`` (Q, 4) positions, in search order; ``span_rad`` the largest pattern edge
-    looked up; ``n_sigma`` the tolerance in propagated σ; a database pattern hits when ln(its largest edge /
-    the quadruple's) lies in [``log_scale_lo``, ``log_scale_hi``] (the window of true plate scales relative to
-    the trial one) within the edge tolerance and its ratios agree within the propagated tolerance plus
-    ``ratio_slack`` (relative: the projection error of a trial scale off the true one); the database arrays
-    (patterns sorted by key, ``key_start`` the first pattern of every key, ``rank_terms`` (5, bins) the key
-    terms, ratios in fixed point); the tabulated distribution of ln(largest edge) (``cdf`` on the grid
-    cdf_start + i·cdf_step); at most ``max_hits`` hits are taken.
-
-    Returns (matrices (H, 3, 3) of the hits whose four stars fit one rotation at the plate scale the pattern
-    implies, in search order; scales (H,): database edge / image edge, the factor taking the trial tangent-plane
-    coordinates to the true ones; detections (H, 4) and pattern stars (H, 4) of each hit, paired;
-    quadruples looked up; hits found; hits taken; expected chance hits summed over the lookups).
-    """
+def _edge_angles(vectors, angles):
+    """Angles (rad) between every pair of the unit vectors ``vectors`` (n, 3), into ``angles`` (n, n)."""
     n = vectors.shape[0]
-    angles = np.zeros((n, n))
     for i in range(n):
+        angles[i, i] = 0.0
         for j in range(i + 1, n):
             d2 = 0.0
             for k in range(3):
                 d = vectors[i, k] - vectors[j, k]
                 d2 += d * d
             angles[i, j] = angles[j, i] = 2.0 * np.arcsin(min(np.sqrt(d2) * 0.5, 1.0))
+
+
+@njit(cache=True, error_model="numpy")
+def _lookup(angles, sigma_rad, quads, q_start, q_end, span_rad, n_sigma, log_scale_lo, log_scale_hi, ratio_slack,
+            key_start, rank_terms, db_log_edges, db_ratios, cdf_start, cdf_step, cdf, max_hits, hit_quad,
+            hit_pattern, hit_sigma):
+    """The hash lookup of quadruples ``quads[q_start:q_end]`` (:func:`search_levels`): the first ``max_hits`` hits
+    into ``hit_quad`` (rows of ``quads``), ``hit_pattern`` and ``hit_sigma`` (the quadruple's edge σ). Returns
+    (quadruples looked up, hits found, expected chance hits summed over the lookups)."""
     bins = rank_terms.shape[1]
     half_bin = 0.5 / bins
     n_total = max(db_log_edges.shape[0], 1)
-    hit_quad = np.empty(max(max_hits, 0), np.int64)
-    hit_pattern = np.empty(max(max_hits, 0), np.int64)
-    hit_sigma = np.empty(max(max_hits, 0))
     edges = np.empty(6)
     ratios = np.empty(5)
     tol = np.empty(5)
     lo = np.empty(5, np.int64)
     hi = np.empty(5, np.int64)
     chosen = np.empty(5, np.int64)
+    keys = np.empty(32, np.int64)
+    starts = np.empty(32, np.int64)
+    ends = np.empty(32, np.int64)
     n_looked_up = np.int64(0)
     n_hits = np.int64(0)
     expected = 0.0
-    for q in range(quads.shape[0]):
+    for q in range(q_start, q_end):
         a, b, c, d = quads[q, 0], quads[q, 1], quads[q, 2], quads[q, 3]
         _sorted_edges(angles, a, b, c, d, edges)
         largest = edges[5]
@@ -180,7 +178,9 @@ def search_patterns(vectors, sigma_rad, quads, span_rad, n_sigma, log_scale_lo, 
         log_edge = np.log(largest)
         log_tol = n_sigma * sigma_edge / largest
         first_log, last_log = log_edge + log_scale_lo - log_tol, log_edge + log_scale_hi + log_tol
-        coarse = np.int64(0)
+        # the keys of the bin box's corners first, then their table entries: the loads do not wait on each other
+        # (the key table is megabytes, read at random: each load is a cache miss)
+        n_keys = 0
         for corner in range(32):
             key = np.int64(0)
             valid = True
@@ -196,9 +196,15 @@ def search_patterns(vectors, sigma_rad, quads, span_rad, n_sigma, log_scale_lo, 
                     valid = False  # decreasing bins: the key of no sorted ratios
                     break
                 key += rank_terms[i, chosen[i]]
-            if not valid:
-                continue
-            first, last = np.int64(key_start[key]), np.int64(key_start[key + 1])
+            if valid:
+                keys[n_keys] = key
+                n_keys += 1
+        for k in range(n_keys):
+            starts[k] = key_start[keys[k]]
+            ends[k] = key_start[keys[k] + 1]
+        coarse = np.int64(0)
+        for k in range(n_keys):
+            first, last = np.int64(starts[k]), np.int64(ends[k])
             coarse += last - first
             for p in range(first, last):
                 if db_log_edges[p] < first_log or db_log_edges[p] > last_log:
@@ -217,18 +223,23 @@ def search_patterns(vectors, sigma_rad, quads, span_rad, n_sigma, log_scale_lo, 
                 n_hits += 1
         in_scale = _cdf_at(last_log, cdf_start, cdf_step, cdf) - _cdf_at(first_log, cdf_start, cdf_step, cdf)
         expected += (coarse + 1.0) * box * min(1.0, in_scale + 1.0 / n_total)
-    n_taken = min(n_hits, max_hits)
-    matrices = np.empty((n_taken, 3, 3))
+    return n_looked_up, n_hits, expected
+
+
+@njit(cache=True, error_model="numpy")
+def _confirm(angles, vectors, quads, n_taken, hit_quad, hit_pattern, hit_sigma, n_sigma, ratio_slack, db_log_edges,
+             db_ratios, db_patterns, star_vectors, matrices, scales, hit_dets, hit_stars):
+    """For each of the ``n_taken`` hits: the plate scale the pattern implies, the canonical star order and the
+    4-star rotation, kept when all four stars fit it (:func:`search_levels`); into the output arrays, in hit
+    order. Returns how many are kept."""
     rotation = np.empty((3, 3))
-    scales = np.empty(n_taken)
-    hit_dets = np.empty((n_taken, 4), np.int64)
-    hit_stars = np.empty((n_taken, 4), np.int64)
     n_ok = np.int64(0)
     body = np.empty((4, 3))
     reference = np.empty((4, 3))
     distance = np.empty(4)
     centre = np.empty(3)
     order = np.empty(4, np.int64)
+    edges = np.empty(6)
     db_edges = np.empty(6)
     for h in range(n_taken):
         quad = quads[hit_quad[h]]
@@ -290,5 +301,115 @@ def search_patterns(vectors, sigma_rad, quads, span_rad, n_sigma, log_scale_lo, 
                 hit_dets[n_ok, m] = quad[order[m]]
                 hit_stars[n_ok, m] = stars[m]
             n_ok += 1
-    return (matrices[:n_ok].copy(), scales[:n_ok].copy(), hit_dets[:n_ok].copy(), hit_stars[:n_ok].copy(),
-            n_looked_up, n_hits, n_taken, expected)
+    return n_ok
+
+
+@njit(cache=True, error_model="numpy")
+def search_levels(vectors_uvw, sigma_rad_uvw, rows, scale, model_sigma_rad, span_base_rad, n_sigma, log_scale_lo,
+                  log_scale_hi, ratio_slack, quads, level_bounds, level, max_levels, expected_before, key_start,
+                  rank_terms, db_log_edges, db_ratios, db_patterns, star_vectors, cdf_start, cdf_step, cdf, max_hits):
+    """Candidate attitudes and plate scales from the detection quadruples of the levels ``level`` … (at most
+    ``max_levels`` of them), level after level until one gives candidates (module docstring).
+
+    The detections ``rows`` of ``vectors_uvw`` (N, 3; camera frame, nominal camera) and ``sigma_rad_uvw`` (N,)
+    are taken at the trial plate ``scale`` with the systematic ``model_sigma_rad`` in quadrature
+    (opnav.starid.frame_kernels.trial_vectors: (n, 3) vectors and their 1-σ per-axis errors); quadruples are
+    positions in ``rows``; level i holds ``quads[level_bounds[i]:level_bounds[i + 1]]``; the largest pattern
+    edge looked up is ``span_base_rad`` plus four times the largest σ; ``n_sigma`` the tolerance in propagated σ;
+    a database pattern hits when ln(its largest edge / the quadruple's) lies in [``log_scale_lo``,
+    ``log_scale_hi``] (the window of true plate scales relative to the trial one) within the edge tolerance and
+    its ratios agree within the propagated tolerance plus ``ratio_slack`` (relative: the projection error of a
+    trial scale off the true one); the database arrays (patterns sorted by key, ``key_start`` the first pattern
+    of every key, ``rank_terms`` (5, bins) the key terms, ratios in fixed point); the tabulated distribution of
+    ln(largest edge) (``cdf`` on the grid cdf_start + i·cdf_step). At most ``max_hits`` hits are taken over the
+    levels searched; a level starts only while fewer have been.
+
+    Returns (matrices (H, 3, 3) of the hits of the last level searched whose four stars fit one rotation at the
+    plate scale the pattern implies, in search order; their plate scales g = f / f_nominal (H,: ``scale`` over
+    the factor, database edge / image edge, that takes the trial tangent-plane coordinates to the true ones);
+    detections (H, 4: rows of ``vectors_uvw``), pattern stars (H, 4: rows of ``star_vectors``) and the stars'
+    directions (H, 4, 3) of each, paired; quadruples looked up; hits found; hits taken; ``expected_before`` plus
+    the expected chance hits of each level searched, level by level; the next level; True when the search stopped
+    because ``max_hits`` hits were taken).
+    """
+    vectors, sigma_rad = trial_vectors(vectors_uvw, sigma_rad_uvw, rows, scale, model_sigma_rad)
+    n = vectors.shape[0]
+    top = 0.0
+    for i in range(n):
+        top = max(top, sigma_rad[i])
+    span_rad = span_base_rad + 4.0 * top
+    angles = np.empty((n, n))
+    _edge_angles(vectors, angles)
+    size = max(max_hits, 0)
+    hit_quad = np.empty(size, np.int64)
+    hit_pattern = np.empty(size, np.int64)
+    hit_sigma = np.empty(size)
+    matrices = np.empty((size, 3, 3))
+    scales = np.empty(size)
+    hit_dets = np.empty((size, 4), np.int64)
+    hit_stars = np.empty((size, 4), np.int64)
+    looked_up = np.int64(0)
+    hits = np.int64(0)
+    taken = np.int64(0)
+    expected = expected_before
+    n_ok = np.int64(0)
+    capped = False
+    stop = min(level + max_levels, level_bounds.shape[0] - 1)
+    while level < stop:
+        if taken >= max_hits:
+            capped = True
+            break
+        level_looked_up, level_hits, level_expected = _lookup(
+            angles, sigma_rad, quads, level_bounds[level], level_bounds[level + 1], span_rad, n_sigma, log_scale_lo,
+            log_scale_hi, ratio_slack, key_start, rank_terms, db_log_edges, db_ratios, cdf_start, cdf_step, cdf,
+            max_hits - taken, hit_quad, hit_pattern, hit_sigma)
+        level += 1
+        level_taken = min(level_hits, max_hits - taken)
+        looked_up += level_looked_up
+        hits += level_hits
+        taken += level_taken
+        expected += level_expected
+        n_ok = _confirm(angles, vectors, quads, level_taken, hit_quad, hit_pattern, hit_sigma, n_sigma, ratio_slack,
+                        db_log_edges, db_ratios, db_patterns, star_vectors, matrices, scales, hit_dets, hit_stars)
+        if n_ok:
+            break
+    plate_scales = np.empty(n_ok)
+    detections = np.empty((n_ok, 4), np.int64)
+    directions = np.empty((n_ok, 4, 3))
+    for h in range(n_ok):
+        plate_scales[h] = scale / scales[h]
+        for m in range(4):
+            detections[h, m] = rows[hit_dets[h, m]]
+            for k in range(3):
+                directions[h, m, k] = star_vectors[hit_stars[h, m], k]
+    return (matrices[:n_ok].copy(), plate_scales, detections, hit_stars[:n_ok].copy(), directions, looked_up, hits,
+            taken, expected, level, capped)
+
+
+@njit(cache=True, error_model="numpy")
+def centroid_inputs(x, y, sigma_px, brightness, excluded, extended, width_px, height_px, default_sigma_px,
+                    sigma_floor_px, pixel_scale_rad, catalog_sigma_rad, catalog_variance_px2, pinhole, focal_x_px,
+                    focal_y_px, center_x_px, center_y_px):
+    """What the solver needs of a centroid list, in one crossing (opnav.starid.inputs.prepare_centroids).
+
+    The usable centroids, brightest first, with their σ (opnav.starid.frame_kernels.usable_centroids: the
+    arguments up to ``catalog_sigma_rad``); each one's per-axis variance against its star, σ_px² plus
+    ``catalog_variance_px2`` (px²); its ``extended`` flag; with ``pinhole`` its camera-frame unit vector through the
+    distortion-free camera of ``focal_*``/``center_*`` (px; opnav.starid.frame_kernels.pinhole_directions), else
+    none ((0, 3): the caller removes the distortion). Returns (rows of the input, x, y, σ_px, σ_rad, number of
+    non-finite centroids, variance, extended, vectors).
+    """
+    rows, out_x, out_y, total, sigma_rad, n_bad = usable_centroids(
+        x, y, sigma_px, brightness, excluded, width_px, height_px, default_sigma_px, sigma_floor_px, pixel_scale_rad,
+        catalog_sigma_rad)
+    n = rows.shape[0]
+    variance = np.empty(n)
+    flagged = np.empty(n, np.bool_)
+    for k in range(n):
+        variance[k] = total[k] ** 2 + catalog_variance_px2
+        flagged[k] = extended[rows[k]]
+    if pinhole:
+        vectors = pinhole_directions(out_x, out_y, focal_x_px, focal_y_px, center_x_px, center_y_px)
+    else:
+        vectors = np.empty((0, 3))
+    return rows, out_x, out_y, total, sigma_rad, n_bad, variance, flagged, vectors

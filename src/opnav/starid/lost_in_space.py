@@ -7,7 +7,7 @@ time. Every subset whose largest edge fits the database's pattern span is
 looked up; each hit whose ratios agree and whose size fits a focal length of
 the window searched gives a star-to-star correspondence (canonical order), the
 plate scale it implies and a 4-star attitude, kept if all four stars fit it
-(the compiled loop: opnav.starid.kernels.search_patterns). Each such candidate
+(the compiled loop: opnav.starid.kernels.search_levels). Each such candidate
 is verified with a refitted camera (opnav.starid.verify); the first whose
 chance-match probability is below the threshold is the solution; if none is,
 there is no solution.
@@ -46,9 +46,8 @@ from numpy.typing import NDArray
 from opnav.camera import PinholeCamera
 from opnav.catalog import StarCatalog
 from opnav.errors import NoSolutionError
-from opnav.starid.database import PatternDatabase
-from opnav.starid.frame_kernels import trial_vectors
-from opnav.starid.kernels import search_patterns
+from opnav.starid.database import PatternDatabase, SearchTables
+from opnav.starid.kernels import search_levels
 from opnav.starid.options import StarIdOptions
 from opnav.starid.resources import NO_BLENDS
 from opnav.starid.verify import CameraPrior, Detections, Verification, corner_radius2, verify_candidate
@@ -86,6 +85,22 @@ def quads_of(n: int) -> NDArray[np.int64]:
     if n <= 40:
         return _quads_40()[: comb(n, 4)]
     return _ordered_quads(n)
+
+
+@functools.lru_cache(maxsize=64)
+def level_bounds(n: int) -> NDArray[np.int64]:
+    """Read-only bounds of the search levels (LEVELS) among the quads of ``n`` detections (:func:`quads_of`):
+    level i takes quads[bounds[i]:bounds[i + 1]] (levels without new quads left out). The first level starts
+    at quad 1, as the search always has: quad 0, the four brightest detections alone, is not looked up (a
+    4-detection list cannot solve lost in space); looking it up first would change which candidate verifies
+    first on some frames."""
+    bounds = [comb(4, 4)]
+    for level in sorted({min(m, n) for m in LEVELS + (n,)}):
+        if comb(level, 4) != bounds[-1]:
+            bounds.append(comb(level, 4))
+    array = np.array(bounds, dtype=np.int64)
+    array.setflags(write=False)
+    return array
 
 
 @dataclass(frozen=True)
@@ -139,10 +154,65 @@ def pattern_passes(detections: Detections, options: StarIdOptions) -> list[NDArr
     """The detections patterns are formed from, pass by pass (positions, brightest first, at most
     ``max_pattern_detections``): those not flagged extended, then all (``exclude_extended``)."""
     everything = np.arange(min(len(detections), options.max_pattern_detections))
-    if not (options.exclude_extended and detections.extended.any()):
+    if not (options.exclude_extended and np.count_nonzero(detections.extended)):
         return [everything]
     compact = np.flatnonzero(~detections.extended)[: options.max_pattern_detections]
     return [compact, everything] if len(compact) >= 4 else [everything]
+
+
+@dataclass(frozen=True, eq=False)
+class TrialSearch:
+    """One trial plate scale searched in one database, as the compiled search reads them."""
+
+    trial: Trial
+    tables: SearchTables
+    span_base_rad: float
+    """Largest pattern edge looked up before the detections' σ is added: the database's pattern span at the
+    trial's smallest true scale, radians."""
+
+
+@dataclass(frozen=True, eq=False)
+class SearchPlan:
+    """What a solve of one camera with one set of databases and options searches (memoized: :func:`search_plan`)."""
+
+    searches: tuple[TrialSearch, ...]
+    """Every (trial, database) pair whose fields of view meet, trials narrowest field first."""
+    max_hits: int
+    """Hash hits verified at most before giving up (``max_candidates`` per trial)."""
+    model_sigma_rad: float
+    """The camera model's error before any refit, radians (``model_sigma_px`` at the nominal plate scale)."""
+    levels_per_call: int
+    """Levels one call of the compiled search may go through: all with one search, else one (the searches take
+    each level in turn)."""
+
+
+def search_plan(camera: PinholeCamera, window: tuple[float, float], databases: tuple[PatternDatabase, ...],
+                options: StarIdOptions) -> SearchPlan:
+    """The :class:`SearchPlan` of ``camera`` over the plate-scale ``window`` with ``databases`` under ``options``;
+    memoized (cameras, databases and options are immutable)."""
+    try:
+        return _search_plan(camera, window, databases, options)
+    except TypeError:  # an unhashable option value
+        return _search_plan.__wrapped__(camera, window, databases, options)
+
+
+@functools.lru_cache(maxsize=64)
+def _search_plan(camera: PinholeCamera, window: tuple[float, float], databases: tuple[PatternDatabase, ...],
+                 options: StarIdOptions) -> SearchPlan:
+    trials = trial_scales(camera, window)
+    searches = []
+    for trial in trials:
+        wide, narrow = trial.narrow_fov_deg
+        for db in databases:
+            lo, hi = db.fov_range_deg
+            if narrow <= hi * (1 + 1e-9) and wide >= lo * (1 - 1e-9):
+                searches.append(TrialSearch(trial, db.search_tables, db.pattern_span_rad * math.exp(-trial.log_lo)))
+    return SearchPlan(tuple(searches), options.max_candidates * len(trials),
+                      float(options.model_sigma_px * camera.pixel_scale_rad), LEVELS_ALL if len(searches) == 1 else 1)
+
+
+LEVELS_ALL = len(LEVELS) + 2
+"""More levels than any search has (:func:`level_bounds`)."""
 
 
 def solve_lost_in_space(detections: Detections, camera: PinholeCamera, databases: Sequence[PatternDatabase],
@@ -160,12 +230,11 @@ def solve_lost_in_space(detections: Detections, camera: PinholeCamera, databases
                               "lost in space is impossible; give an a-priori attitude (tracking mode)")
     if len(detections) < 4:
         raise NoSolutionError(f"lost-in-space needs at least 4 usable detections, got {len(detections)}")
-    model_sigma_rad = float(options.model_sigma_px * camera.pixel_scale_rad)
-    trials = trial_scales(camera, prior.scale_window)
+    plan = search_plan(camera, prior.scale_window, tuple(databases), options)
     count = _Count()
     for rows in pattern_passes(detections, options):
-        result = _search(rows, detections, camera, databases, catalog, epoch_jyear, options, prior, method, trials,
-                         model_sigma_rad, count, blended)
+        result = _search(rows, detections, camera, plan, catalog, epoch_jyear, options, prior, method, count,
+                         blended)
         if result is not None:
             return result
     if count.patterns == 0:
@@ -186,55 +255,47 @@ class _Count:
     expected_chance: float = 0.0
 
 
-def _search(rows: NDArray[np.int64], detections: Detections, camera: PinholeCamera,
-            databases: Sequence[PatternDatabase], catalog: StarCatalog, epoch_jyear: float, options: StarIdOptions,
-            prior: CameraPrior, method: str, trials: tuple[Trial, ...], model_sigma_rad: float,
+def _search(rows: NDArray[np.int64], detections: Detections, camera: PinholeCamera, plan: SearchPlan,
+            catalog: StarCatalog, epoch_jyear: float, options: StarIdOptions, prior: CameraPrior, method: str,
             count: _Count, blended: NDArray[np.bool_]) -> Verification | None:
-    """One pass of the search over the patterns of detections ``rows`` (module docstring)."""
+    """One pass of the search over the patterns of detections ``rows`` (module docstring).
+
+    Level by level (LEVELS), each trial scale and database in turn; with one of them (a calibrated camera) the
+    compiled search runs through the levels itself until one gives candidates (opnav.starid.kernels.search_levels),
+    which finds the same candidates in the same order with fewer crossings. The pattern tolerances take each
+    detection's σ and the camera model's error before any refit in quadrature, at the trial scale."""
     n_use = len(rows)
-    if n_use < 4:
+    if n_use < 4 or not plan.searches:
         return None
     all_quads = quads_of(n_use)
-    searches = []
-    for trial in trials:
-        # directions at the trial scale; the pattern tolerances take each detection's σ and the camera model's
-        # error before any refit (model_sigma_rad) in quadrature
-        vectors, sigma_rad = trial_vectors(detections.vectors_uvw, detections.sigma_rad, rows, trial.scale,
-                                           model_sigma_rad)
-        wide, narrow = trial.narrow_fov_deg
-        for db in databases:
-            lo, hi = db.fov_range_deg
-            if narrow <= hi * (1 + 1e-9) and wide >= lo * (1 - 1e-9):
-                span = db.pattern_span_rad * math.exp(-trial.log_lo) + 4.0 * float(sigma_rad.max())
-                searches.append((trial, db.search_tables, vectors, sigma_rad, span))
-    cap = options.max_candidates * len(trials)
-    previous = 4
-    for level in sorted({min(n, n_use) for n in LEVELS + (n_use,)}):  # progressively fainter (LEVELS)
-        first, last = comb(previous, 4), comb(level, 4)  # the quads of range(m) are the first C(m, 4)
-        previous = level
-        if first == last:
-            continue
-        for trial, tables, vectors, sigma_rad, span in searches:
-            if count.taken >= cap:
-                return None
-            matrices, scales, hit_dets, hit_stars, looked_up, hits, taken, expected = search_patterns(
-                vectors, sigma_rad, all_quads[first:last], span, options.pattern_n_sigma, trial.log_lo,
-                trial.log_hi, trial.ratio_slack, tables.key_start, tables.rank_terms, tables.log_edges, tables.ratios,
-                tables.patterns, tables.star_vectors, tables.cdf_start, tables.cdf_step, tables.cdf,
-                cap - count.taken)
+    bounds = level_bounds(n_use)
+    level = 0
+    while level < len(bounds) - 1:
+        for search in plan.searches:
+            trial, tables = search.trial, search.tables
+            matrices, scales, anchors, _, directions, looked_up, hits, taken, expected, level_after, capped = \
+                search_levels(detections.vectors_uvw, detections.sigma_rad, rows, trial.scale, plan.model_sigma_rad,
+                              search.span_base_rad, options.pattern_n_sigma, trial.log_lo, trial.log_hi,
+                              trial.ratio_slack, all_quads, bounds, level, plan.levels_per_call, count.expected_chance,
+                              tables.key_start, tables.rank_terms, tables.log_edges, tables.ratios, tables.patterns,
+                              tables.star_vectors, tables.cdf_start, tables.cdf_step, tables.cdf,
+                              plan.max_hits - count.taken)
             count.patterns += looked_up
             count.hits += hits
             count.taken += taken
-            count.expected_chance += expected
-            for matrix, scale, dets, stars in zip(matrices, scales, hit_dets, hit_stars):
+            count.expected_chance = expected
+            if capped:
+                return None
+            for h in range(len(scales)):
                 count.verified += 1
-                result = verify_candidate(matrix, trial.scale / scale, rows[dets], tables.star_vectors[stars],
-                                          detections, catalog, camera, epoch_jyear, prior, options,
-                                          count.expected_chance, method, options.max_chance_probability, blended)
+                result = verify_candidate(matrices[h], scales[h], anchors[h], directions[h], detections, catalog,
+                                          camera, epoch_jyear, prior, options, count.expected_chance, method,
+                                          options.max_chance_probability, blended)
                 if result is not None:
                     log.info("lost in space: solved with %d stars (%d before the refit, %d detections) after %d "
                              "candidates (chance probability %.2g), field of view %.4g°", result.fit.n_stars,
                              result.n_matched_before, result.n_detections_used, count.verified,
                              result.chance_probability, result.camera.fov_x_deg)
                     return result
+        level = level_after
     return None

@@ -31,8 +31,10 @@ log = logging.getLogger(__name__)
 
 def _dispatchers() -> list:
     from opnav.starid import camera_fit, frame_kernels, kernels
-    return [kernels.search_patterns, camera_fit.verify_model, frame_kernels.usable_centroids,
-            frame_kernels.pinhole_directions, frame_kernels.trial_vectors, frame_kernels.edge_fov]
+    # the loops the solver calls from Python (frame_kernels.usable_centroids, pinhole_directions and trial_vectors
+    # compile into kernels.centroid_inputs and kernels.search_levels: no cache of their own)
+    return [kernels.search_levels, kernels.centroid_inputs, camera_fit.verify_model, frame_kernels.band_cone,
+            frame_kernels.edge_fov]
 
 
 def missing_caches() -> list[str]:
@@ -72,7 +74,7 @@ def _compile_lock():
     from opnav.starid import kernels
 
     try:
-        directory = Path(kernels.search_patterns._cache._cache_path)  # numba internals: where the cache goes
+        directory = Path(kernels.search_levels._cache._cache_path)  # numba internals: where the cache goes
         directory.mkdir(parents=True, exist_ok=True)
         handle = open(directory / "opnav-starid.lock", "a")
     except (AttributeError, OSError):
