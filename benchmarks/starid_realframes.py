@@ -260,8 +260,25 @@ def cedar_runs(frames, lists, cedar_py: Path, worker: Path, root: Path, write_hi
 
 
 # ------------------------------------------------------------------ main
+def centre_crop(frame: Frame, fraction: float) -> Frame:
+    """The centred ``fraction`` of the frame's width and height (even sizes), its reference row changed to match:
+    the same boresight (the principal point stays at the centre) and the field of view of the reference's pinhole
+    focal length over the narrower width (for a distorted lens the crop's distortion-free field is then up to ~1 %
+    smaller: the solved field is compared for information only)."""
+    if not 0.1 <= fraction <= 1.0:
+        raise ValueError(f"--crop must be in [0.1, 1], got {fraction}")
+    height, width = frame.pixels.shape
+    w, h = int(width * fraction) // 2 * 2, int(height * fraction) // 2 * 2
+    x0, y0 = (width - w) // 2, (height - h) // 2
+    focal = (width / 2.0) / np.tan(np.radians(frame.row["fov_x_deg"]) / 2.0)
+    row = frame.row.copy()
+    row["width"], row["height"], row["fov_x_deg"] = w, h, float(np.degrees(2.0 * np.arctan(w / (2.0 * focal))))
+    pixels = np.ascontiguousarray(frame.pixels[y0:y0 + h, x0:x0 + w])
+    return Frame(frame.name, frame.path, row, pixels, frame.saturation_dn)
+
+
 def run(folder: Path, repeat: int, use_tetra3rs: bool, use_cedar: bool, cedar_py: Path, worker: Path, bench_root: Path,
-        write_hip_main) -> None:
+        write_hip_main, crop: float | None = None) -> None:
     from opnav.image import read_image
     from opnav.starid import load_resources
     from opnav.starid.cache import list_databases
@@ -270,8 +287,11 @@ def run(folder: Path, repeat: int, use_tetra3rs: bool, use_cedar: bool, cedar_py
     images = [read_image(folder / name) for name in reference["image"]]
     frames = [Frame(row["image"], folder / row["image"], row, image.pixels, image.metadata.saturation_dn)
               for (_, row), image in zip(reference.iterrows(), images)]
-    print(f"\n=== real frames: {len(frames)} in {folder} (horizontal fields "
-          f"{reference['fov_x_deg'].min():.1f}–{reference['fov_x_deg'].max():.1f}°)")
+    if crop is not None:
+        frames = [centre_crop(f, crop) for f in frames]
+    fields = [f.row["fov_x_deg"] for f in frames]
+    print(f"\n=== real frames: {len(frames)} in {folder}" + (f", centre crops of {crop:g} of each side" if crop else "")
+          + f" (horizontal fields {min(fields):.1f}–{max(fields):.1f}°)")
     # opnav's databases: one per standard range over all the frames' cameras and cases
     used = set()
     started = time.process_time()
