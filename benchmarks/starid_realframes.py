@@ -1,5 +1,5 @@
 """Real frames, side by side (``bench_starid.py --realframes DIR``): opnav, tetra3rs and cedar-solve on a folder of
-real night-sky frames with a ``reference.csv`` (image, width, height, ra_deg, dec_deg, fov_x_deg, peers_agree_arcsec).
+real night-sky frames with a ``reference.csv`` (``image`` or ``file``, width, height, ra_deg, dec_deg, fov_x_deg, peers_agree_arcsec).
 
 Per frame, interleaved: opnav (opnav.image.detect with ``DetectionOptions.star_id()`` and the file's saturation level,
 as ``opnav starid`` detects a frame, then opnav.starid.identify_centroids on the detections' arrays with library defaults, and beside it
@@ -284,8 +284,9 @@ def run(folder: Path, repeat: int, use_tetra3rs: bool, use_cedar: bool, cedar_py
     from opnav.starid.cache import list_databases
 
     reference = pd.read_csv(folder / "reference.csv")
-    images = [read_image(folder / name) for name in reference["image"]]
-    frames = [Frame(row["image"], folder / row["image"], row, image.pixels, image.metadata.saturation_dn)
+    column = "image" if "image" in reference else "file"  # ../shared/realframes and tests/data/realframes
+    images = [read_image(folder / name) for name in reference[column]]
+    frames = [Frame(row[column], folder / row[column], row, image.pixels, image.metadata.saturation_dn)
               for (_, row), image in zip(reference.iterrows(), images)]
     if crop is not None:
         frames = [centre_crop(f, crop) for f in frames]
