@@ -1,5 +1,6 @@
 """Real frames, side by side (``bench_starid.py --realframes DIR``): opnav, tetra3rs and cedar-solve on a folder of
-real night-sky frames with a ``reference.csv`` (``image`` or ``file``, width, height, ra_deg, dec_deg, fov_x_deg, peers_agree_arcsec).
+real night-sky frames with a ``reference.csv`` (``image`` or ``file``, width, height, ra_deg, dec_deg, fov_x_deg,
+peers_agree_arcsec).
 
 Per frame, interleaved: opnav (opnav.image.detect with ``DetectionOptions.star_id()`` and the file's saturation level,
 as ``opnav starid`` detects a frame, then opnav.starid.identify_centroids on the detections' arrays with library defaults, and beside it
