@@ -2,9 +2,9 @@
 real night-sky frames with a ``reference.csv`` (``image`` or ``file``, width, height, ra_deg, dec_deg, fov_x_deg,
 peers_agree_arcsec).
 
-Per frame, interleaved: opnav (opnav.image.detect with ``DetectionOptions.star_id()`` and the file's saturation level,
-as ``opnav starid`` detects a frame, then opnav.starid.identify_centroids on the detections' arrays with library defaults, and beside it
-identify_stars on the table) and tetra3rs (its ``extract_centroids``, one thread, then ``solve_from_centroids``),
+Per frame, interleaved: opnav (opnav.image.detect with ``DetectionOptions.star_id()`` and the file's saturation
+level, as ``opnav starid`` detects a frame, then opnav.starid.identify_centroids on the detections' arrays with
+library defaults, and beside it identify_stars on the table) and tetra3rs (its ``extract_centroids``, one thread, then ``solve_from_centroids``),
 each with its own extractor; then tetra3rs and opnav on opnav's centroid list. cedar-solve runs in its own
 virtual environment (benchmarks/.venv-cedar) on the same images with its own ``get_centroids_from_image``, and on
 opnav's lists. Every solver gets the reference field of view with its library's default tolerance ("exact");
