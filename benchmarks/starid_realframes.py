@@ -5,12 +5,12 @@ peers_agree_arcsec).
 Per frame, interleaved: opnav (opnav.image.detect with ``DetectionOptions.star_id()`` and the file's saturation
 level, as ``opnav starid`` detects a frame, then opnav.starid.identify_centroids on the detections' arrays with
 library defaults, and beside it identify_stars on the table) and tetra3rs (its ``extract_centroids``, one thread,
-then ``solve_from_centroids``), each with its own extractor; then tetra3rs and opnav on opnav's centroid list. cedar-solve runs in its own
-virtual environment (benchmarks/.venv-cedar) on the same images with its own ``get_centroids_from_image``, and on
-opnav's lists. Every solver gets the reference field of view with its library's default tolerance ("exact");
-opnav then also runs with the field of view 5 % high and 5 % low (tolerance 5 %) and with none at all (a 3–30°
-search), and the peers with ±5 % (their ``fov_max_error``) and with none (tetra3rs: 16.5 ± 13.5°; cedar-solve:
-no estimate).
+then ``solve_from_centroids``), each with its own extractor; then tetra3rs and opnav on opnav's centroid list.
+cedar-solve runs in its own virtual environment (benchmarks/.venv-cedar) on the same images with its own
+``get_centroids_from_image``, and on opnav's lists. Every solver gets the reference field of view with its library's
+default tolerance ("exact"); opnav then also runs with the field of view 5 % high and 5 % low (tolerance 5 %) and
+with none at all (a 3–30° search), and the peers with ±5 % (their ``fov_max_error``) and with none (tetra3rs: 16.5 ±
+13.5°; cedar-solve: no estimate).
 
 A solution is correct when its boresight lies within 5 pixels of the reference (the consensus of the two peers),
 wrong otherwise; wrong solutions are degrees away. Times are CPU seconds (time.process_time) of extraction and of
