@@ -305,20 +305,17 @@ def _project_all(directions, matrix, theta, camera, covariance, x, y, model_vari
 
 
 @njit(cache=True, error_model="numpy")
-def _grown(values, capacity):
-    """A copy of ``values`` in a new array of ``capacity`` entries (the rest uninitialized)."""
-    out = np.empty(capacity, values.dtype)
-    out[: values.shape[0]] = values
-    return out
-
-
-@njit(cache=True, error_model="numpy")
 def _match(x, y, model_variance, inside, det_x, det_y, det_variance, n_det, system_variance, n_sigma, star_out,
            det_out):
     """One-to-one pairs within n_sigma·√(σ_det² + σ_model² + σ_sys²), smallest normalized distance first;
     returns their number."""
     k2 = n_sigma * n_sigma
-    capacity = max(16, 2 * x.shape[0])  # one pass; grown when a crowded field pairs more
+    # one pass into room for every (star in the image, detection) pair: growing the arrays inside the loop
+    # instead made numba's loop about six times slower
+    capacity = np.int64(0)
+    for s in range(x.shape[0]):
+        if inside[s]:
+            capacity += n_det
     pair_star = np.empty(capacity, np.int64)
     pair_det = np.empty(capacity, np.int64)
     pair_score = np.empty(capacity)
@@ -330,11 +327,6 @@ def _match(x, y, model_variance, inside, det_x, det_y, det_variance, n_det, syst
                 dx, dy = x[s] - det_x[d], y[s] - det_y[d]
                 limit = k2 * (base + det_variance[d])
                 if dx * dx + dy * dy <= limit:
-                    if count == capacity:
-                        capacity *= 2
-                        pair_star = _grown(pair_star, capacity)
-                        pair_det = _grown(pair_det, capacity)
-                        pair_score = _grown(pair_score, capacity)
                     pair_star[count], pair_det[count], pair_score[count] = s, d, (dx * dx + dy * dy) / limit
                     count += 1
     order = np.empty(count, np.int64)
