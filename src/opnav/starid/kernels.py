@@ -123,15 +123,15 @@ def pattern_rotation(body, reference, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _edge_angles(vectors, angles):
-    """Angles (rad) between every pair of the unit vectors ``vectors`` (n, 3), into ``angles`` (n, n)."""
-    n = vectors.shape[0]
-    for i in range(n):
+def _edge_angles(vectors, angles, start, stop):
+    """Angles (rad) between every pair of the first ``stop`` unit vectors of ``vectors`` (n, 3) not yet in
+    ``angles`` (n, n), which holds those among the first ``start``."""
+    for i in range(start, stop):
         angles[i, i] = 0.0
-        for j in range(i + 1, n):
+        for j in range(i):
             d2 = 0.0
             for k in range(3):
-                d = vectors[i, k] - vectors[j, k]
+                d = vectors[j, k] - vectors[i, k]
                 d2 += d * d
             angles[i, j] = angles[j, i] = 2.0 * np.arcsin(min(np.sqrt(d2) * 0.5, 1.0))
 
@@ -314,8 +314,9 @@ def search_levels(vectors_uvw, sigma_rad_uvw, rows, scale, model_sigma_rad, span
     The detections ``rows`` of ``vectors_uvw`` (N, 3; camera frame, nominal camera) and ``sigma_rad_uvw`` (N,)
     are taken at the trial plate ``scale`` with the systematic ``model_sigma_rad`` in quadrature
     (opnav.starid.frame_kernels.trial_vectors: (n, 3) vectors and their 1-σ per-axis errors); quadruples are
-    positions in ``rows``; level i holds ``quads[level_bounds[i]:level_bounds[i + 1]]``; the largest pattern
-    edge looked up is ``span_base_rad`` plus four times the largest σ; ``n_sigma`` the tolerance in propagated σ;
+    positions in ``rows``, each ascending; level i holds ``quads[level_bounds[i]:level_bounds[i + 1]]``; the
+    largest pattern edge looked up is ``span_base_rad`` plus four times the largest σ; ``n_sigma`` the tolerance
+    in propagated σ;
     a database pattern hits when ln(its largest edge / the quadruple's) lies in [``log_scale_lo``,
     ``log_scale_hi``] (the window of true plate scales relative to the trial one) within the edge tolerance and
     its ratios agree within the propagated tolerance plus ``ratio_slack`` (relative: the projection error of a
@@ -339,7 +340,7 @@ def search_levels(vectors_uvw, sigma_rad_uvw, rows, scale, model_sigma_rad, span
         top = max(top, sigma_rad[i])
     span_rad = span_base_rad + 4.0 * top
     angles = np.empty((n, n))
-    _edge_angles(vectors, angles)
+    n_angles = 0  # the angles among the detections the levels searched so far use (most frames stop early)
     size = max(max_hits, 0)
     hit_quad = np.empty(size, np.int64)
     hit_pattern = np.empty(size, np.int64)
@@ -359,6 +360,12 @@ def search_levels(vectors_uvw, sigma_rad_uvw, rows, scale, model_sigma_rad, span
         if taken >= max_hits:
             capped = True
             break
+        used = n_angles
+        for q in range(level_bounds[level], level_bounds[level + 1]):
+            used = max(used, quads[q, 3] + 1)  # a quad's members ascend (itertools.combinations)
+        if used > n_angles:
+            _edge_angles(vectors, angles, n_angles, used)
+            n_angles = used
         level_looked_up, level_hits, level_expected = _lookup(
             angles, sigma_rad, quads, level_bounds[level], level_bounds[level + 1], span_rad, n_sigma, log_scale_lo,
             log_scale_hi, ratio_slack, key_start, rank_terms, db_log_edges, db_ratios, cdf_start, cdf_step, cdf,
