@@ -76,8 +76,9 @@ def _search(prepared, database, quads, bounds, level, max_levels, window, max_hi
     rows = np.arange(len(prepared))
     return search_levels(prepared.vectors_uvw, prepared.sigma_rad, rows, 1.0, 0.0, database.pattern_span_rad * 1.06,
                          StarIdOptions().pattern_n_sigma, window[0], window[1], 0.0, quads, bounds, level, max_levels,
-                         expected_before, tables.key_start, tables.rank_terms, tables.log_edges, tables.ratios,
-                         tables.patterns, tables.star_vectors, tables.cdf_start, tables.cdf_step, tables.cdf, max_hits)
+                         expected_before, tables.key_start, tables.key_occupied, tables.rank_terms, tables.log_edges,
+                         tables.ratios, tables.patterns, tables.star_vectors, tables.cdf_start, tables.cdf_step,
+                         tables.cdf, max_hits)
 
 
 def _frame(catalog, seed, n=12):

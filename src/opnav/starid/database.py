@@ -164,7 +164,7 @@ def key_count(ratio_bins: int) -> int:
 
 
 class SearchTables(NamedTuple):
-    """The arrays the compiled search (opnav.starid.kernels.search_patterns) reads, all read-only."""
+    """The arrays the compiled search (opnav.starid.kernels.search_levels) reads, all read-only."""
 
     key_start: NDArray[np.uint32]
     """First pattern of every key, and the end: the patterns of key k are rows key_start[k]:key_start[k + 1]."""
@@ -184,6 +184,17 @@ class SearchTables(NamedTuple):
     """Step of that grid."""
     cdf: NDArray[np.float64]
     """Fraction of patterns with ln(largest edge) at or below each grid point."""
+    key_occupied: NDArray[np.uint8]
+    """Bit k (of byte k // 8, least significant first) set when key k has patterns: most keys have none, and the
+    bits (an eighth of a byte per key, against four of ``key_start``) stay in the processor's caches, so the
+    search reads ``key_start`` only where it finds something."""
+
+
+def occupied_keys(key_start: NDArray[np.uint32]) -> NDArray[np.uint8]:
+    """:attr:`SearchTables.key_occupied` of ``key_start`` (read-only)."""
+    bits = np.packbits(key_start[1:] != key_start[:-1], bitorder="little")
+    bits.setflags(write=False)
+    return bits
 
 
 ARRAY_NAMES = ("star_catalog_index", "star_vectors", "patterns", "ratios", "log_edges", "key_start", "cdf")
@@ -243,11 +254,12 @@ class PatternDatabase:
 
     @functools.cached_property
     def search_tables(self) -> SearchTables:
-        """The arrays of the compiled search (views, no copy; the grid of ``cdf`` found once)."""
+        """The arrays of the compiled search (views, no copy; the grid of ``cdf`` and the occupied keys found
+        once)."""
         lo, hi = (float(self.log_edges.min()), float(self.log_edges.max())) if len(self.log_edges) else (0.0, 0.0)
         step = (hi - lo) / (len(self.cdf) - 1) if len(self.cdf) > 1 else 0.0
         return SearchTables(self.key_start, _rank_terms(self.options.ratio_bins), self.log_edges, self.ratios,
-                            self.patterns, self.star_vectors, lo, step, self.cdf)
+                            self.patterns, self.star_vectors, lo, step, self.cdf, occupied_keys(self.key_start))
 
     # ------------------------------------------------------------ persistence
     def save(self, path: Path) -> Path:

@@ -138,8 +138,8 @@ def _edge_angles(vectors, angles, start, stop):
 
 @njit(cache=True, error_model="numpy")
 def _lookup(angles, sigma_rad, quads, q_start, q_end, span_rad, n_sigma, log_scale_lo, log_scale_hi, ratio_slack,
-            key_start, rank_terms, db_log_edges, db_ratios, cdf_start, cdf_step, cdf, max_hits, hit_quad,
-            hit_pattern, hit_sigma):
+            key_start, key_occupied, rank_terms, db_log_edges, db_ratios, cdf_start, cdf_step, cdf, max_hits,
+            hit_quad, hit_pattern, hit_sigma):
     """The hash lookup of quadruples ``quads[q_start:q_end]`` (:func:`search_levels`): the first ``max_hits`` hits
     into ``hit_quad`` (rows of ``quads``), ``hit_pattern`` and ``hit_sigma`` (the quadruple's edge σ). Returns
     (quadruples looked up, hits found, expected chance hits summed over the lookups)."""
@@ -178,8 +178,8 @@ def _lookup(angles, sigma_rad, quads, q_start, q_end, span_rad, n_sigma, log_sca
         log_edge = np.log(largest)
         log_tol = n_sigma * sigma_edge / largest
         first_log, last_log = log_edge + log_scale_lo - log_tol, log_edge + log_scale_hi + log_tol
-        # the keys of the bin box's corners first, then their table entries: the loads do not wait on each other
-        # (the key table is megabytes, read at random: each load is a cache miss)
+        # the keys of the bin box's corners first, then the table entries of those that have patterns: the loads do
+        # not wait on each other (the key table is megabytes, read at random: each load is a cache miss)
         n_keys = 0
         for corner in range(32):
             key = np.int64(0)
@@ -200,8 +200,13 @@ def _lookup(angles, sigma_rad, quads, q_start, q_end, span_rad, n_sigma, log_sca
                 keys[n_keys] = key
                 n_keys += 1
         for k in range(n_keys):
-            starts[k] = key_start[keys[k]]
-            ends[k] = key_start[keys[k] + 1]
+            key = keys[k]
+            if key_occupied[key >> 3] & (1 << (key & 7)):
+                starts[k] = key_start[key]
+                ends[k] = key_start[key + 1]
+            else:  # no pattern has this key (most): the key table is not read
+                starts[k] = 0
+                ends[k] = 0
         coarse = np.int64(0)
         for k in range(n_keys):
             first, last = np.int64(starts[k]), np.int64(ends[k])
@@ -307,7 +312,8 @@ def _confirm(angles, vectors, quads, n_taken, hit_quad, hit_pattern, hit_sigma, 
 @njit(cache=True, error_model="numpy")
 def search_levels(vectors_uvw, sigma_rad_uvw, rows, scale, model_sigma_rad, span_base_rad, n_sigma, log_scale_lo,
                   log_scale_hi, ratio_slack, quads, level_bounds, level, max_levels, expected_before, key_start,
-                  rank_terms, db_log_edges, db_ratios, db_patterns, star_vectors, cdf_start, cdf_step, cdf, max_hits):
+                  key_occupied, rank_terms, db_log_edges, db_ratios, db_patterns, star_vectors, cdf_start, cdf_step,
+                  cdf, max_hits):
     """Candidate attitudes and plate scales from the detection quadruples of the levels ``level`` … (at most
     ``max_levels`` of them), level after level until one gives candidates (module docstring).
 
@@ -321,9 +327,10 @@ def search_levels(vectors_uvw, sigma_rad_uvw, rows, scale, model_sigma_rad, span
     ``log_scale_hi``] (the window of true plate scales relative to the trial one) within the edge tolerance and
     its ratios agree within the propagated tolerance plus ``ratio_slack`` (relative: the projection error of a
     trial scale off the true one); the database arrays (patterns sorted by key, ``key_start`` the first pattern
-    of every key, ``rank_terms`` (5, bins) the key terms, ratios in fixed point); the tabulated distribution of
-    ln(largest edge) (``cdf`` on the grid cdf_start + i·cdf_step). At most ``max_hits`` hits are taken over the
-    levels searched; a level starts only while fewer have been.
+    of every key, ``key_occupied`` the bits of the keys that have patterns (opnav.starid.database.SearchTables),
+    ``rank_terms`` (5, bins) the key terms, ratios in fixed point); the tabulated distribution of ln(largest edge)
+    (``cdf`` on the grid cdf_start + i·cdf_step). At most ``max_hits`` hits are taken over the levels searched; a
+    level starts only while fewer have been.
 
     Returns (matrices (H, 3, 3) of the hits of the last level searched whose four stars fit one rotation at the
     plate scale the pattern implies, in search order; their plate scales g = f / f_nominal (H,: ``scale`` over
@@ -368,8 +375,8 @@ def search_levels(vectors_uvw, sigma_rad_uvw, rows, scale, model_sigma_rad, span
             n_angles = used
         level_looked_up, level_hits, level_expected = _lookup(
             angles, sigma_rad, quads, level_bounds[level], level_bounds[level + 1], span_rad, n_sigma, log_scale_lo,
-            log_scale_hi, ratio_slack, key_start, rank_terms, db_log_edges, db_ratios, cdf_start, cdf_step, cdf,
-            max_hits - taken, hit_quad, hit_pattern, hit_sigma)
+            log_scale_hi, ratio_slack, key_start, key_occupied, rank_terms, db_log_edges, db_ratios, cdf_start,
+            cdf_step, cdf, max_hits - taken, hit_quad, hit_pattern, hit_sigma)
         level += 1
         level_taken = min(level_hits, max_hits - taken)
         looked_up += level_looked_up

@@ -277,9 +277,9 @@ def _search(rows: NDArray[np.int64], detections: Detections, camera: PinholeCame
                 search_levels(detections.vectors_uvw, detections.sigma_rad, rows, trial.scale, plan.model_sigma_rad,
                               search.span_base_rad, options.pattern_n_sigma, trial.log_lo, trial.log_hi,
                               trial.ratio_slack, all_quads, bounds, level, plan.levels_per_call, count.expected_chance,
-                              tables.key_start, tables.rank_terms, tables.log_edges, tables.ratios, tables.patterns,
-                              tables.star_vectors, tables.cdf_start, tables.cdf_step, tables.cdf,
-                              plan.max_hits - count.taken)
+                              tables.key_start, tables.key_occupied, tables.rank_terms, tables.log_edges,
+                              tables.ratios, tables.patterns, tables.star_vectors, tables.cdf_start, tables.cdf_step,
+                              tables.cdf, plan.max_hits - count.taken)
             count.patterns += looked_up
             count.hits += hits
             count.taken += taken
