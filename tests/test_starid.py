@@ -58,15 +58,22 @@ def test_lost_in_space_with_noise_false_objects_and_missing_stars(patch, seed):
     assert len(stars) >= 0.8 * np.count_nonzero(truth_index >= 0)
 
 
-def test_mirrored_image_gives_no_solution(patch):
-    """A pixel-convention mix-up (x flipped: a mirror image of the sky) must not produce an attitude."""
+def test_mirrored_image_is_named_never_passed_as_the_frame(patch):
+    """A pixel-convention mix-up (x flipped: a mirror image of the sky) never passes for the frame's attitude: it is
+    solved only as a mirrored frame (Attitude.mirrored, the method says so), whose attitude is the mirror image's,
+    and without the mirrored search there is no solution."""
     rng = np.random.default_rng(1)
     truth = attitude_from_radec_roll(151.0, 11.0, 20.0)
     detections, _ = centroid_list(patch[0], CAMERA, truth, EPOCH, rng, noise_px=0.2)
-    _solve(patch, detections)  # the true image solves
+    _, upright = _solve(patch, detections)  # the true image solves
+    assert not upright.mirrored and not upright.method.endswith("+mirrored")
     mirrored = detections.assign(x_px=CAMERA.width_px - detections["x_px"])
+    _, attitude = _solve(patch, mirrored)
+    assert attitude.mirrored and attitude.method.endswith("+mirrored")
+    # the attitude is that of the input mirrored back (x → W − x): here the scene's own, boresight and roll
+    assert np.degrees(np.linalg.norm(_pointing_error(attitude.matrix, truth))) < 0.01
     with pytest.raises(NoSolutionError):
-        _solve(patch, mirrored)
+        _solve(patch, mirrored, mirrored_search=False)
 
 
 def test_random_points_give_no_solution(patch):

@@ -133,6 +133,9 @@ def run(args: argparse.Namespace) -> None:
     if args.prior_sigma is not None and not args.prior_sigma > 0:
         raise InputError(f"--prior-sigma must be positive, got {args.prior_sigma}")
     stars, attitude = identify_stars(detections, camera, **options)
+    if args.wcs and attitude.mirrored:
+        raise InputError(f"{args.input}: the frame matches the sky only mirrored left-right; a WCS for the "
+                         "mirrored frame is not written (flip the frame or the camera's x axis, then solve again)")
     write_table(stars, args.output, "stars", frame="ICRF")
     write_table(attitude_table(attitude), args.attitude, "attitude", frame="ICRF")
     solved = attitude.camera
@@ -141,4 +144,5 @@ def run(args: argparse.Namespace) -> None:
         write_wcs(args.wcs, attitude.matrix, solved.camera, options["epoch_utc"])
     print(f"{args.output}: {len(stars)} stars; attitude RA {attitude.ra_deg:.6f} Dec {attitude.dec_deg:.6f} "
           f"roll {attitude.roll_deg:.4f} deg, sigma {attitude.sigma_arcsec:.2f} arcsec ({attitude.method}); "
-          f"field of view {solved.fov_x_deg:.4f} ± {solved.fov_x_sigma_deg:.4f} deg, k1 {solved.k1:.4g}")
+          f"field of view {solved.fov_x_deg:.4f} ± {solved.fov_x_sigma_deg:.4f} deg, k1 {solved.k1:.4g}"
+          + ("; the frame is MIRRORED left-right against the camera model" if attitude.mirrored else ""))

@@ -96,6 +96,15 @@ def _timed(cpu: dict[str, float], stage: str, work: Any, *args: Any) -> Any:
         cpu[stage] = cpu.get(stage, 0.0) + time.process_time() - start
 
 
+def _check_handedness(attitude: Attitude, name: str) -> None:
+    """InputError for a frame whose stars matched the sky only mirrored (Attitude.mirrored): the set's camera has
+    the wrong handedness for it, and targets and fixes would be found in the mirror image."""
+    if attitude.mirrored:
+        raise InputError(f"{name}: the frame matches the sky only mirrored left-right ({attitude.n_stars} stars): "
+                         "the image set's camera has the wrong handedness for it (a mirror, or a flipped readout "
+                         "or file); flip the frame or the camera's x axis")
+
+
 def _unmatched_reason(targets: pd.DataFrame, fixes_wanted: int = 2) -> str:
     """Why no fix came out: the target statuses (``Earth: matched; Moon: not_detected (…)``)."""
     if not len(targets):
@@ -140,6 +149,7 @@ def run_frame(context: ChainContext, frame: str | Path | np.ndarray, image_id: s
             detections, metadata = found.table, found.metadata
         options = _timed(cpu, "starid", context.starid_options, image_id, attitude_prior)
         stars, attitude = _timed(cpu, "starid", lambda: identify_stars(detections, context.camera, **options))
+        _timed(cpu, "starid", _check_handedness, attitude, name)
         attitude_rows = _timed(cpu, "starid", attitude_table, attitude)
         result = _timed(cpu, "targets", identify_image_targets, context, image_id, detections, stars, attitude_rows)
         targets = _timed(cpu, "targets", result.table)

@@ -200,6 +200,33 @@ def verification_depth(catalog: StarCatalog, camera: PinholeCamera, prior: Camer
     return default_mag_limit(catalog, narrowest, n_detections)
 
 
+def mirrors_itself(camera: PinholeCamera) -> bool:
+    """True when ``camera`` seen mirrored left–right (x → W − x) is the same camera: principal point at the image
+    centre's column and no tangential distortion, so that the mirrored frame's directions are the frame's with
+    v → −v."""
+    d = camera.distortion
+    return abs(camera.center_x_px - 0.5 * camera.width_px) < 1e-9 and d.p1 == 0.0 and d.p2 == 0.0
+
+
+def _solve_mirrored(prepared: Detections, camera: PinholeCamera, databases, catalog: StarCatalog, epoch: float,
+                    opts: StarIdOptions, refit: CameraPrior, method: str, blended, error: NoSolutionError):
+    """The lost-in-space search on the frame mirrored left–right (StarIdOptions.mirrored_search), accepted below
+    half the threshold; re-raises ``error`` (the unmirrored search's) when it is off, impossible or fails."""
+    if not opts.mirrored_search or not mirrors_itself(camera):
+        raise error
+    mirror = dataclasses.replace(prepared, x_px=camera.width_px - prepared.x_px,
+                                 vectors_uvw=prepared.vectors_uvw * np.array([1.0, -1.0, 1.0]))
+    stricter = dataclasses.replace(opts, max_chance_probability=0.5 * opts.max_chance_probability)
+    try:
+        result = solve_lost_in_space(mirror, camera, databases, catalog, epoch, stricter, refit, method, blended)
+    except NoSolutionError:
+        raise error from None
+    log.warning("the frame matches the sky only mirrored left-right (%d stars, chance probability %.2g): the "
+                "camera model has the wrong handedness for it (a mirror, or a flipped readout or file); the "
+                "attitude returned is the mirrored frame's", result.fit.n_stars, result.chance_probability)
+    return result
+
+
 def _identify(prepared: Detections, camera: PinholeCamera, opts: StarIdOptions, objects: dict[str, Any]) -> StarMatch:
     from opnav.starid.warmup import ensure_compiled
     ensure_compiled()
@@ -222,6 +249,7 @@ def _identify(prepared: Detections, camera: PinholeCamera, opts: StarIdOptions, 
     if prior is None and opts.prior_radec_roll_deg is not None:
         prior = attitude_from_radec_roll(*opts.prior_radec_roll_deg)
     mode = opts.mode if opts.mode != "auto" else ("tracking" if prior is not None else "lost_in_space")
+    mirrored = False
     method = f"{mode}+{opts.wahba_method}"
     blended = blended_stars(verification_catalog, catalog, camera, opts)  # they leave the fit (verify_model)
     if mode == "tracking":
@@ -231,11 +259,16 @@ def _identify(prepared: Detections, camera: PinholeCamera, opts: StarIdOptions, 
                                 refit, method, blended)
     else:
         databases = _databases(objects, catalog, camera, opts)
-        result = solve_lost_in_space(prepared, camera, databases, verification_catalog, epoch, opts, refit, method,
-                                     blended)
+        try:
+            result = solve_lost_in_space(prepared, camera, databases, verification_catalog, epoch, opts, refit,
+                                         method, blended)
+        except NoSolutionError as error:
+            result = _solve_mirrored(prepared, camera, databases, verification_catalog, epoch, opts, refit, method,
+                                     blended, error)
+            mirrored = True
     fit = result.fit
     attitude = Attitude.from_matrix(fit.matrix, fit.covariance_rad2, fit.n_stars, method, result.chance_probability,
-                                    result.camera)
+                                    result.camera, mirrored)
     rows = result.det_index
     return StarMatch(attitude, prepared.row[rows], prepared.det_id[rows], prepared.x_px[rows], prepared.y_px[rows],
                      verification_catalog, result.catalog_index, result.star_directions_icrf, fit.residuals_arcsec)

@@ -20,6 +20,8 @@ ATTITUDE_EXTRA_COLUMNS = (
     "focal_sigma_px", "k1", "k1_sigma", "k2", "k2_sigma", "center_x_px", "center_x_sigma_px", "center_y_px", "center_y_sigma_px",
     "system_sigma_px", "residual_rms_px", "centroid_rms_sigma_px", "reason")
 """Columns of the attitude table after the schema's (docs/tables.md)."""
+MIRRORED_SUFFIX = "+mirrored"
+"""End of the ``method`` of an attitude found on the frame mirrored left–right (:attr:`Attitude.mirrored`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +51,10 @@ class Attitude:
     """Probability that the matched stars line up by chance (the acceptance test)."""
     camera: CameraSolution | None = None
     """The camera refitted with the attitude (field of view, distortion, principal point, with σ)."""
+    mirrored: bool = False
+    """The frame matched the sky only mirrored left–right (StarIdOptions.mirrored_search): ``matrix`` and
+    ``camera`` are those of the frame with x → W − x, i.e. the camera model given has the wrong handedness for
+    this frame; the boresight (``ra_deg``, ``dec_deg``) is the frame's, the roll that of the mirror image."""
 
     @property
     def roll_sigma_arcsec(self) -> float:
@@ -57,12 +63,16 @@ class Attitude:
 
     @classmethod
     def from_matrix(cls, matrix: NDArray, covariance: NDArray, n_stars: int, method: str,
-                    chance_probability: float = float("nan"), camera: CameraSolution | None = None) -> Attitude:
-        """Attitude with the quaternion, boresight and σ derived from ``matrix`` and ``covariance`` (rad²)."""
+                    chance_probability: float = float("nan"), camera: CameraSolution | None = None,
+                    mirrored: bool = False) -> Attitude:
+        """Attitude with the quaternion, boresight and σ derived from ``matrix`` and ``covariance`` (rad²); a
+        ``mirrored`` one has ``+mirrored`` appended to its method (what the attitude table records)."""
         ra, dec, roll = radec_roll_from_attitude(matrix)
         sigma = float(np.sqrt(0.5 * (covariance[1, 1] + covariance[2, 2])) * RAD_TO_ARCSEC)
+        method = f"{method}{MIRRORED_SUFFIX}" if mirrored and not method.endswith(MIRRORED_SUFFIX) else method
         return cls(np.asarray(matrix, float), matrix_to_quaternion(matrix), ra, dec, roll, sigma,
-                   np.asarray(covariance, float), int(n_stars), method, float(chance_probability), camera)
+                   np.asarray(covariance, float), int(n_stars), method, float(chance_probability), camera,
+                   bool(mirrored))
 
 
 def _camera_columns(camera: CameraSolution | None) -> dict[str, float]:
@@ -110,5 +120,6 @@ def attitude_from_table(table: pd.DataFrame, source: str = "attitude table") -> 
         raise NoSolutionError(f"{source}: holds no attitude ({row.get('reason', '')})")
     matrix = quaternion_to_matrix([row["q_w"], row["q_x"], row["q_y"], row["q_z"]])
     sigma = float(row["sigma_arcsec"]) / RAD_TO_ARCSEC
-    return Attitude.from_matrix(matrix, np.diag([sigma**2, sigma**2, sigma**2]), int(row["n_stars"]),
-                                str(row["method"]))
+    method = str(row["method"])
+    return Attitude.from_matrix(matrix, np.diag([sigma**2, sigma**2, sigma**2]), int(row["n_stars"]), method,
+                                mirrored=method.endswith(MIRRORED_SUFFIX))
