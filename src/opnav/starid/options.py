@@ -94,10 +94,10 @@ class StarIdOptions:
     mirrored_search: bool = True
     """When no lost-in-space solution verifies, search the frame mirrored left–right as well (a camera behind a
     mirror or a diagonal, a readout or a file flipped): a solution found so is returned with ``Attitude.mirrored``
-    (its attitude and fitted camera are those of the mirrored frame) and is accepted only below half of
-    ``max_chance_probability`` (the two searches together stay below 1.5 times it). Only for a camera whose
-    principal point is the image centre and whose distortion is radial (the mirror image of such a camera is
-    itself)."""
+    (its attitude and fitted camera are those of the frame mirrored back, x → W − x) and is accepted only below
+    half of ``max_chance_probability`` (the two searches together stay below 1.5 times it). Only for a camera
+    whose principal point lies on the image's middle column and whose distortion is radial (the mirror image of
+    such a camera is itself)."""
     max_chance_probability_tracking: float = 1e-4
     """Tracking acceptance threshold: the prior already rules out all but a small region of attitudes, and a
     narrow field (LORRI: three stars) cannot reach the lost-in-space threshold."""
