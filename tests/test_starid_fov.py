@@ -20,6 +20,12 @@ from opnav.starid.camera_fit import P_A1, P_A2, P_CX, P_SCALE
 from opnav.starid.verify import corner_radius2, edge_fov, pinhole_equivalent_fov
 
 
+def _fov(camera: PinholeCamera, uvw: np.ndarray, weights: np.ndarray, rc2: float | None = None):
+    """pinhole_equivalent_fov of stars given in the camera frame (identity attitude), weights as centroid σ."""
+    rc2 = corner_radius2(camera) if rc2 is None else rc2
+    return pinhole_equivalent_fov(camera, rc2, uvw, np.eye(3), 1.0 / np.sqrt(weights), 0.0)
+
+
 def _stars(camera: PinholeCamera, n: int, seed: int) -> np.ndarray:
     """Camera-frame unit vectors of stars spread over the frame (pixels through the camera's own model)."""
     rng = np.random.default_rng(seed)
@@ -48,7 +54,7 @@ def test_matches_an_explicit_pinhole_fit_to_the_distorted_camera(k1, k2):
     camera = PinholeCamera(808, 608, 1590.0, 1590.0, 410.0, 300.0, BrownConrady(k1, k2))
     uvw = _stars(camera, 40, seed=3)
     weights = np.random.default_rng(4).uniform(0.5, 2.0, len(uvw))
-    fov_x, fov_y, _ = pinhole_equivalent_fov(camera, corner_radius2(camera), uvw, weights)
+    fov_x, fov_y, _ = _fov(camera, uvw, weights)
     assert fov_x == pytest.approx(_fitted_pinhole_fov(camera, uvw, weights), abs=2e-5)
     edge, _ = edge_fov(camera, corner_radius2(camera), 0)
     central = camera.fov_x_deg
@@ -61,7 +67,7 @@ def test_matches_an_explicit_pinhole_fit_to_the_distorted_camera(k1, k2):
 def test_equals_the_pinhole_field_of_view_without_distortion():
     camera = PinholeCamera.from_fov(1024, 768, 10.0)
     uvw = _stars(camera, 25, seed=1)
-    fov_x, fov_y, _ = pinhole_equivalent_fov(camera, corner_radius2(camera), uvw, np.ones(len(uvw)))
+    fov_x, fov_y, _ = _fov(camera, uvw, np.ones(len(uvw)))
     assert fov_x == pytest.approx(10.0, abs=1e-12)
     assert fov_y == pytest.approx(camera.fov_y_deg, abs=1e-12)
 
@@ -80,20 +86,19 @@ def test_gradient_matches_central_differences():
 
     theta = np.zeros(8)
     theta[P_A1], theta[P_A2], theta[P_SCALE], theta[P_CX] = -0.02, 0.004, 0.01, 3.0
-    _, _, gradient = pinhole_equivalent_fov(camera_at(theta), rc2, uvw, weights)
+    _, _, gradient = _fov(camera_at(theta), uvw, weights, rc2)
     for p, step in ((P_SCALE, 1e-6), (P_A1, 1e-6), (P_A2, 1e-6), (P_CX, 1e-3)):
         plus, minus = theta.copy(), theta.copy()
         plus[p] += step
         minus[p] -= step
-        numeric = (pinhole_equivalent_fov(camera_at(plus), rc2, uvw, weights)[0]
-                   - pinhole_equivalent_fov(camera_at(minus), rc2, uvw, weights)[0]) / (2 * step)
+        numeric = (_fov(camera_at(plus), uvw, weights, rc2)[0] - _fov(camera_at(minus), uvw, weights, rc2)[0]) / (2 * step)
         assert gradient[p] == pytest.approx(numeric, rel=1e-5, abs=1e-9), p
 
 
 def test_stars_only_at_the_principal_point_give_no_field_of_view():
     camera = PinholeCamera.from_fov(100, 100, 5.0)
     with pytest.raises(DistortionInversionError):
-        pinhole_equivalent_fov(camera, corner_radius2(camera), np.array([[1.0, 0.0, 0.0]]), np.ones(1))
+        _fov(camera, np.array([[1.0, 0.0, 0.0]]), np.ones(1))
 
 
 def test_verification_depth_serves_the_narrowest_field_of_a_search(tmp_path):

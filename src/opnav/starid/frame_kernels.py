@@ -13,7 +13,8 @@ opnav.camera.PinholeCamera.pixel_to_uvw; a distorted camera goes through that
 method, which removes the distortion iteratively); :func:`trial_vectors` — the
 directions at a trial plate scale (opnav.starid.lost_in_space);
 :func:`edge_fov` — the edge-to-edge field of view of a fitted camera and its
-gradient (opnav.starid.verify); :func:`band_cone` — the catalog stars that may lie
+gradient, :func:`radial_moments` — the sums behind the pinhole-equivalent field of
+view (opnav.starid.verify); :func:`band_cone` — the catalog stars that may lie
 in a cone, from an index of declination bands sorted by right ascension (the
 KD-tree's ball query cost 30–100 µs a candidate, more than the compiled refit).
 
@@ -151,6 +152,28 @@ def edge_fov(focal_px, center_px, size_px, k1, k2, k3, rc2, gradient):
     for k in range(4):
         gradient[k] = np.degrees(gradient[k])
     return np.degrees(total), EDGE_OK
+
+
+@njit(cache=True, error_model="numpy")
+def radial_moments(directions, matrix, sigma_px, system_variance, k1, k2, k3):
+    """Σ w r², Σ w r² (k₁r² + k₂r⁴ + k₃r⁶), Σ w r⁴ and Σ w r⁶ over stars of ICRF unit vectors ``directions`` (n, 3)
+    seen through ``matrix`` (ICRF → camera uvw), r² = (v² + w²)/u² their squared tangent-plane radius, weights
+    w = 1/(σ² + ``system_variance``) from the centroid σ ``sigma_px`` (px; opnav.starid.verify.pinhole_equivalent_fov)."""
+    s2 = 0.0
+    s_poly = 0.0
+    s4 = 0.0
+    s6 = 0.0
+    for i in range(directions.shape[0]):
+        u = matrix[0, 0] * directions[i, 0] + matrix[0, 1] * directions[i, 1] + matrix[0, 2] * directions[i, 2]
+        v = matrix[1, 0] * directions[i, 0] + matrix[1, 1] * directions[i, 1] + matrix[1, 2] * directions[i, 2]
+        w = matrix[2, 0] * directions[i, 0] + matrix[2, 1] * directions[i, 1] + matrix[2, 2] * directions[i, 2]
+        r2 = (v * v + w * w) / (u * u)
+        weight = 1.0 / (sigma_px[i] * sigma_px[i] + system_variance)
+        s2 += weight * r2
+        s_poly += weight * r2 * r2 * (k1 + r2 * (k2 + r2 * k3))
+        s4 += weight * r2 * r2
+        s6 += weight * r2 * r2 * r2
+    return s2, s_poly, s4, s6
 
 
 @njit(cache=True, error_model="numpy")

@@ -60,7 +60,7 @@ from opnav.catalog import StarCatalog
 from opnav.errors import InputError
 from opnav.starid.camera_fit import (CAMERA_FIELDS, FIT_OK, N_PARAMS, P_A1, P_A2, P_CX, P_CY, P_SCALE,
                                      verify_model)
-from opnav.starid.frame_kernels import EDGE_OK, band_cone
+from opnav.starid.frame_kernels import EDGE_OK, band_cone, radial_moments
 from opnav.starid.frame_kernels import edge_fov as edge_fov_kernel
 from opnav.starid.options import StarIdOptions
 from opnav.starid.resources import NO_BLENDS, sky_index
@@ -343,11 +343,14 @@ def _rms(values: NDArray[np.float64]) -> float:
     return math.sqrt(float(np.dot(values, values)) / len(values)) if len(values) else math.nan
 
 
-def pinhole_equivalent_fov(camera: PinholeCamera, rc2: float, directions_uvw: NDArray[np.float64],
-                           weights: NDArray[np.float64]) -> tuple[float, float, NDArray[np.float64]]:
+def pinhole_equivalent_fov(camera: PinholeCamera, rc2: float, directions_icrf: NDArray[np.float64],
+                           matrix: NDArray[np.float64], sigma_px: NDArray[np.float64],
+                           system_variance: float) -> tuple[float, float, NDArray[np.float64]]:
     """Fields of view (horizontal, vertical; degrees) of the distortion-free camera that best reproduces the radially
-    distorted ``camera`` at the stars ``directions_uvw`` ((n, 3) camera-frame unit vectors, u the boresight through
-    the principal point), and the gradient of the horizontal one in θ (opnav.starid.camera_fit: ln g, a₁, a₂, δc).
+    distorted ``camera`` at the stars ``directions_icrf`` ((n, 3) unit vectors) seen through ``matrix`` (ICRF →
+    camera, its u axis the boresight through the principal point), in the weights w = 1/(σ² + ``system_variance``)
+    of the refit (``sigma_px`` the centroid σ, px), and the gradient of the horizontal one in θ
+    (opnav.starid.camera_fit: ln g, a₁, a₂, δc).
 
     A star at normalized radius r (the tangent-plane distance from the principal point) is imaged at
     r·(1 + k₁r² + k₂r⁴ + k₃r⁶) focal lengths; the pinhole of the same principal point and rotation that minimizes
@@ -359,12 +362,13 @@ def pinhole_equivalent_fov(camera: PinholeCamera, rc2: float, directions_uvw: ND
     (second-order) dependence on θ.
     """
     d = camera.distortion
-    r2 = (directions_uvw[:, 1] ** 2 + directions_uvw[:, 2] ** 2) / directions_uvw[:, 0] ** 2
-    w = weights * r2
-    total = float(w.sum())
+    total, poly, fourth, sixth = radial_moments(np.ascontiguousarray(directions_icrf, dtype=float),
+                                                np.ascontiguousarray(matrix, dtype=float),
+                                                np.ascontiguousarray(sigma_px, dtype=float), float(system_variance),
+                                                float(d.k1), float(d.k2), float(d.k3))
     if not total > 0:
         raise DistortionInversionError("no matched star off the principal point to scale the field of view")
-    rho = 1.0 + float(w @ (r2 * (d.k1 + r2 * (d.k2 + r2 * d.k3)))) / total
+    rho = 1.0 + poly / total
     if not rho > 0:
         raise DistortionInversionError("the radial distortion folds over at the matched stars")
 
@@ -377,20 +381,20 @@ def pinhole_equivalent_fov(camera: PinholeCamera, rc2: float, directions_uvw: ND
     fov_y = span(camera.height_px, camera.center_y_px, camera.focal_y_px * rho)[0]
     gradient = np.zeros(N_PARAMS)
     gradient[P_SCALE] = per_log_focal
-    gradient[P_A1] = per_log_focal * float(w @ r2) / (rc2 * total * rho)
-    gradient[P_A2] = per_log_focal * float(w @ (r2 * r2)) / (rc2 * rc2 * total * rho)
+    gradient[P_A1] = per_log_focal * fourth / (rc2 * total * rho)
+    gradient[P_A2] = per_log_focal * sixth / (rc2 * rc2 * total * rho)
     gradient[P_CX] = per_centre
     return fov_x, fov_y, gradient
 
 
 def _camera_solution(camera: PinholeCamera, theta, covariance, system_variance, residuals,
-                     centroid_sigma: NDArray, directions_uvw: NDArray) -> CameraSolution:
+                     centroid_sigma: NDArray, directions_icrf: NDArray, matrix: NDArray) -> CameraSolution:
     fitted = solved_camera(camera, theta)
     rc2 = corner_radius2(camera)
     sd = np.sqrt(np.maximum(covariance.diagonal(), 0.0)).tolist()
     fov_edge, _ = edge_fov(fitted, rc2, 0)
-    weights = 1.0 / (np.asarray(centroid_sigma, float) ** 2 + system_variance)  # the refit's weights per star
-    fov_x, fov_y, gradient = pinhole_equivalent_fov(fitted, rc2, directions_uvw, weights)
+    fov_x, fov_y, gradient = pinhole_equivalent_fov(fitted, rc2, directions_icrf, matrix, centroid_sigma,
+                                                    system_variance)
     fov_sigma = math.sqrt(max(float(gradient @ covariance @ gradient), 0.0))
     return CameraSolution(
         fitted, fov_x, fov_sigma, fov_y, fov_edge, fitted.focal_x_px, fitted.focal_x_px * sd[P_SCALE],
@@ -454,7 +458,7 @@ def verify_candidate(matrix: NDArray, scale: float, anchor_det: NDArray[np.int64
         return None
     try:
         solution = _camera_solution(camera, theta, covariance, system_variance, residuals,
-                                    detections.sigma_px[det_pos], directions @ fitted.T)
+                                    detections.sigma_px[det_pos], directions, fitted)
     except DistortionInversionError:  # a fitted distortion that folds over inside the image: not a camera
         return None
     lo, hi = prior.fov_window_deg

@@ -34,7 +34,7 @@ def _dispatchers() -> list:
     # the loops the solver calls from Python (frame_kernels.usable_centroids, pinhole_directions and trial_vectors
     # compile into kernels.centroid_inputs and kernels.search_levels: no cache of their own)
     return [kernels.search_levels, kernels.centroid_inputs, camera_fit.verify_model, frame_kernels.band_cone,
-            frame_kernels.edge_fov]
+            frame_kernels.edge_fov, frame_kernels.radial_moments]
 
 
 def missing_caches() -> list[str]:
