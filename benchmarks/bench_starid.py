@@ -387,6 +387,9 @@ def main() -> None:
     parser.add_argument("--crop", type=float, default=None, metavar="FRACTION",
                         help="with --realframes: the centred FRACTION of each frame's width and height (narrower "
                              "fields from the same optics; cedar-solve, which reads the files, is left out)")
+    parser.add_argument("--mirror", action="store_true",
+                        help="with --realframes: each frame mirrored left-right (a camera behind a mirror, a "
+                             "flipped file; cedar-solve left out)")
     parser.add_argument("--distorted", type=int, default=0, metavar="N",
                         help="N rendered frames with radial distortion: the fitted k1, the residual after the refit "
                              "against the centroid sigma, the WCS (benchmarks/starid_distorted.py)")
@@ -398,8 +401,9 @@ def main() -> None:
             return
     if args.realframes is not None:
         from starid_realframes import run
-        run(args.realframes, args.repeat, not args.no_tetra3rs, not args.no_cedar and args.crop is None, CEDAR_PY,
-            ROOT / "benchmarks/cedar_worker.py", BENCH, write_hip_main, crop=args.crop)
+        run(args.realframes, args.repeat, not args.no_tetra3rs, not args.no_cedar and args.crop is None
+            and not args.mirror, CEDAR_PY, ROOT / "benchmarks/cedar_worker.py", BENCH, write_hip_main, crop=args.crop,
+            mirror=args.mirror)
         return
     hipparcos = load_catalog("hipparcos", cache_dir=ROOT / "resources/catalogs")
     names = ["navcam", "startracker"] if args.camera == "both" else [args.camera]

@@ -278,8 +278,13 @@ def centre_crop(frame: Frame, fraction: float) -> Frame:
     return Frame(frame.name, frame.path, row, pixels, frame.saturation_dn)
 
 
+def mirrored(frame: Frame) -> Frame:
+    """The frame mirrored left–right (x → W − x; the boresight unchanged): solvers must find the parity."""
+    return Frame(frame.name, frame.path, frame.row, np.ascontiguousarray(frame.pixels[:, ::-1]), frame.saturation_dn)
+
+
 def run(folder: Path, repeat: int, use_tetra3rs: bool, use_cedar: bool, cedar_py: Path, worker: Path, bench_root: Path,
-        write_hip_main, crop: float | None = None) -> None:
+        write_hip_main, crop: float | None = None, mirror: bool = False) -> None:
     from opnav.image import read_image
     from opnav.starid import load_resources
     from opnav.starid.cache import list_databases
@@ -291,9 +296,11 @@ def run(folder: Path, repeat: int, use_tetra3rs: bool, use_cedar: bool, cedar_py
               for (_, row), image in zip(reference.iterrows(), images)]
     if crop is not None:
         frames = [centre_crop(f, crop) for f in frames]
+    if mirror:
+        frames = [mirrored(f) for f in frames]
     fields = [f.row["fov_x_deg"] for f in frames]
     print(f"\n=== real frames: {len(frames)} in {folder}" + (f", centre crops of {crop:g} of each side" if crop else "")
-          + f" (horizontal fields {min(fields):.1f}–{max(fields):.1f}°)")
+          + (", mirrored left-right" if mirror else "") + f" (horizontal fields {min(fields):.1f}–{max(fields):.1f}°)")
     # opnav's databases: one per standard range over all the frames' cameras and cases
     used = set()
     started = time.process_time()
