@@ -169,8 +169,8 @@ class DetectionOptions:
 
         Measured on the 28 real frames of ../shared/realframes with the files' top code as
         ``saturation_dn`` (as ``opnav starid`` detects a frame): the catalog residual RMS after the
-        camera refit matches the fits without any saturation level on every frame (e.g. 0.80 vs
-        0.78 px on granasat pleyades_8sec, 73 of its 100 objects saturated), where wing-only fits gave
+        camera refit is within 0.08 px of the fits without any saturation level on every frame (0.80
+        vs 0.78 px on granasat pleyades_8sec, 73 of its 100 objects saturated), where wing-only fits gave
         1.01–1.15 px there (bleed trail along columns, or none) and, with the default trail along rows,
         left that frame unsolved (tests/test_starid_realframes.py).
         """
