@@ -90,11 +90,10 @@ def quads_of(n: int) -> NDArray[np.int64]:
 @functools.lru_cache(maxsize=64)
 def level_bounds(n: int) -> NDArray[np.int64]:
     """Read-only bounds of the search levels (LEVELS) among the quads of ``n`` detections (:func:`quads_of`):
-    level i takes quads[bounds[i]:bounds[i + 1]] (levels without new quads left out). The first level starts
-    at quad 1, as the search always has: quad 0, the four brightest detections alone, is not looked up (a
-    4-detection list cannot solve lost in space); looking it up first would change which candidate verifies
-    first on some frames."""
-    bounds = [comb(4, 4)]
+    level i takes quads[bounds[i]:bounds[i + 1]] (levels without new quads left out): the first level is quad 0,
+    the four brightest detections alone (LEVELS); until 2026-12-17 the bounds started at quad 1 and that
+    pattern was never looked up."""
+    bounds = [0]
     for level in sorted({min(m, n) for m in LEVELS + (n,)}):
         if comb(level, 4) != bounds[-1]:
             bounds.append(comb(level, 4))
