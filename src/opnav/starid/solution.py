@@ -51,10 +51,14 @@ class Attitude:
     """Probability that the matched stars line up by chance (the acceptance test)."""
     camera: CameraSolution | None = None
     """The camera refitted with the attitude (field of view, distortion, principal point, with σ)."""
-    mirrored: bool = False
-    """The frame matched the sky only mirrored left–right (StarIdOptions.mirrored_search): ``matrix`` and
-    ``camera`` are those of the frame with x → W − x, i.e. the camera model given has the wrong handedness for
-    this frame; the boresight (``ra_deg``, ``dec_deg``) is the frame's, the roll that of the mirror image."""
+
+    @property
+    def mirrored(self) -> bool:
+        """The frame matched the sky only mirrored left–right (StarIdOptions.mirrored_search; the method ends in
+        :data:`MIRRORED_SUFFIX`): ``matrix`` and ``camera`` are those of the frame with x → W − x, i.e. the camera
+        model given has the wrong handedness for this frame; the boresight (``ra_deg``, ``dec_deg``) is the
+        frame's, the roll that of the mirror image."""
+        return self.method.endswith(MIRRORED_SUFFIX)
 
     @property
     def roll_sigma_arcsec(self) -> float:
@@ -71,8 +75,7 @@ class Attitude:
         sigma = float(np.sqrt(0.5 * (covariance[1, 1] + covariance[2, 2])) * RAD_TO_ARCSEC)
         method = f"{method}{MIRRORED_SUFFIX}" if mirrored and not method.endswith(MIRRORED_SUFFIX) else method
         return cls(np.asarray(matrix, float), matrix_to_quaternion(matrix), ra, dec, roll, sigma,
-                   np.asarray(covariance, float), int(n_stars), method, float(chance_probability), camera,
-                   bool(mirrored))
+                   np.asarray(covariance, float), int(n_stars), method, float(chance_probability), camera)
 
 
 def _camera_columns(camera: CameraSolution | None) -> dict[str, float]:
@@ -120,6 +123,5 @@ def attitude_from_table(table: pd.DataFrame, source: str = "attitude table") -> 
         raise NoSolutionError(f"{source}: holds no attitude ({row.get('reason', '')})")
     matrix = quaternion_to_matrix([row["q_w"], row["q_x"], row["q_y"], row["q_z"]])
     sigma = float(row["sigma_arcsec"]) / RAD_TO_ARCSEC
-    method = str(row["method"])
-    return Attitude.from_matrix(matrix, np.diag([sigma**2, sigma**2, sigma**2]), int(row["n_stars"]), method,
-                                mirrored=method.endswith(MIRRORED_SUFFIX))
+    return Attitude.from_matrix(matrix, np.diag([sigma**2, sigma**2, sigma**2]), int(row["n_stars"]),
+                                str(row["method"]))
