@@ -195,8 +195,15 @@ def verification_depth(catalog: StarCatalog, camera: PinholeCamera, prior: Camer
     searched over 3–30° still finds, on a 5° frame, as many catalog stars as detections (the nominal camera's
     field would leave it a ninth as many, too few for any chance-match probability to verify), at most
     HIPPARCOS_MAG_CAP. A known field of view (the window ±1 %) gives its own depth."""
-    g = prior.scale_window[1]
-    narrowest = dataclasses.replace(camera, focal_x_px=camera.focal_x_px * g, focal_y_px=camera.focal_y_px * g)
+    return _verification_depth(catalog, camera, float(prior.scale_window[1]), int(n_detections))
+
+
+@functools.lru_cache(maxsize=256)
+def _verification_depth(catalog: StarCatalog, camera: PinholeCamera, scale: float, n_detections: int) -> float:
+    """:func:`verification_depth` for the camera's focal lengths × ``scale``; memoized (every solve of a stream
+    asks it again; catalogs and cameras are immutable)."""
+    narrowest = dataclasses.replace(camera, focal_x_px=camera.focal_x_px * scale,
+                                    focal_y_px=camera.focal_y_px * scale)
     return default_mag_limit(catalog, narrowest, n_detections)
 
 
